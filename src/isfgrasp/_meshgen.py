@@ -31,10 +31,11 @@ def groove_profile(radius: float, half_chord: float, max_segment: float) -> tupl
 
     Returns ``s`` from ``-half_chord`` to ``half_chord`` and the depth into the finger
     measured from the chord (0 at the rims, the sagitta at ``s = 0``). The arc is split
-    into equal angles with chords no longer than ``max_segment`` (metres).
+    into an even number of equal angles (so the deepest point is a sample) with chords
+    no longer than ``max_segment`` (metres).
     """
     beta = math.asin(half_chord / radius)
-    n = max(2, math.ceil(2.0 * beta * radius / max_segment))
+    n = 2 * max(1, math.ceil(beta * radius / max_segment))
     phi = np.linspace(-beta, beta, n + 1)
     return radius * np.sin(phi), radius * np.cos(phi) - radius * math.cos(beta)
 

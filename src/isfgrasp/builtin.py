@@ -27,6 +27,7 @@ import json
 import logging
 import math
 import os
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -50,6 +51,8 @@ __all__ = [
     "builtin_gripper_path",
     "gripper_package_path",
     "write_gripper_package",
+    "params_digest",
+    "default_cache_dir",
 ]
 
 logger = logging.getLogger(__name__)
@@ -57,6 +60,12 @@ logger = logging.getLogger(__name__)
 #: Bump when the generated files change for the same parameters (invalidates caches).
 GENERATOR_VERSION = 1
 ALUMINIUM = 2700.0  # kg / m^3
+
+
+def _check_name(name: object) -> None:
+    if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]*", name)):
+        raise InputError(f"gripper name must be a plain file stem, got {name!r}.",
+                         fix="use letters, digits, '.', '_' and '-' only.")
 
 
 def _check_positive(owner: object, *names: str) -> None:
@@ -170,6 +179,7 @@ class ParallelJawParams:
     resolution: float = 0.0008
 
     def __post_init__(self) -> None:
+        _check_name(self.name)
         _check_positive(self, "pad_center_z", "finger_height", "finger_width",
                         "finger_thickness", "density", "resolution")
         lo, hi = self.width_range
@@ -223,6 +233,7 @@ class ThreeFingerParams:
     resolution: float = 0.0008
 
     def __post_init__(self) -> None:
+        _check_name(self.name)
         _check_positive(self, "groove_radius", "finger_width", "finger_thickness",
                         "finger_base", "finger_length", "pad_center_z", "pad_length",
                         "pad_travel", "density", "resolution")
@@ -296,6 +307,14 @@ def gripper_package_path(params: GripperParams, *, cache_dir: Path | None = None
     (``cache_dir`` defaults to :func:`default_cache_dir`). It is written to a temporary
     folder next to it and renamed into place, so a package that exists is complete and
     is reused as is; concurrent writers are safe.
+
+    Raises
+    ------
+    InputError
+        If the parameters describe a gripper that cannot be built (see
+        :func:`write_gripper_package`).
+    OSError
+        If the cache folder cannot be written.
     """
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     final = root / f"{params.name}-{params_digest(params)}"
@@ -303,9 +322,9 @@ def gripper_package_path(params: GripperParams, *, cache_dir: Path | None = None
     if toml_path.is_file():
         return toml_path
     root.mkdir(parents=True, exist_ok=True)
-    if final.exists():  # not made by us: we only ever rename complete packages into place
+    if final.exists() and not toml_path.is_file():  # damaged: we only rename complete ones
         logger.warning("replacing incomplete gripper cache %s", final)
-        shutil.rmtree(final)
+        shutil.rmtree(final, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=root))
     try:
         write_gripper_package(params, tmp)
@@ -333,6 +352,12 @@ def write_gripper_package(params: GripperParams, directory: Path) -> Path:
     -------
     Path
         The ``<name>.gripper.toml`` written.
+
+    Raises
+    ------
+    InputError
+        If the pad does not fit on the finger or the fingers would overlap at the
+        smallest opening.
     """
     directory = Path(directory)
     (directory / "meshes").mkdir(parents=True, exist_ok=True)
@@ -450,7 +475,7 @@ def _three_finger(p: ThreeFingerParams) -> _Build:
     shift = mg.area_centroid(contact)[0]
     contact.vertices -= [shift, 0.0, 0.0]
     finger = mg.slab(s, depth - shift, p.finger_thickness - shift, z_lo, z_hi, "y")
-    sagitta = float(depth.max())
+    sagitta = p.groove_radius - math.sqrt(p.groove_radius**2 - half**2)
     hinge_radius = p.groove_radius - sagitta + shift  # groove axis on the centre line at q=0
     q_max = math.asin(p.pad_travel / p.pad_center_z)
     lx, ly, lz = p.palm_size
