@@ -460,7 +460,7 @@ def _describe_pad(pad: Pad) -> str:
     if isinstance(pad, VGroovePad):
         return (f"V groove, {math.degrees(pad.included_angle):g} deg included, depth "
                 f"{pad.depth:g} m, apex line // y (patch: the two flanks)")
-    return f"flat pad {pad.height:g} m tall (z), patch on the flat inner face"
+    return f"flat pad {pad.height:g} m tall (z)"
 
 
 def _three_finger(p: ThreeFingerParams) -> _Build:
