@@ -1,5 +1,8 @@
 """URDF reading for :mod:`isfgrasp.gripper`: links, joints, geometry, kinematic table.
 
+Also the low-level mesh helpers behind patch orientation (winding numbers, consistent
+winding).
+
 Our own small parser over :mod:`xml.etree.ElementTree`, so the conventions are ours to
 state and test:
 
@@ -26,9 +29,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
+import numba
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order
 
 from isfgrasp._kinematics import JOINT_FIXED, JOINT_PRISMATIC, JOINT_REVOLUTE, KinematicTable
 from isfgrasp.errors import GripperFormatError
@@ -346,8 +352,6 @@ def build_table(model: UrdfModel, base_link: str) -> KinematicTable:
         if j.type != "fixed":
             act[e], mult[e], off[e] = resolved[j.name]
     chain_start = np.cumsum([0] + [len(chains[name]) for name in link_names]).astype(np.int64)
-    for arr in (lower, upper, origins, axes, types, act, mult, off, chain_start):
-        arr.flags.writeable = False
     return KinematicTable(tuple(link_names), tuple(j.name for j in actuated), lower, upper,
                           origins, axes, types, act, mult, off, chain_start)
 
@@ -402,7 +406,12 @@ def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
     else:
         assert spec.filename is not None  # set by _geometry for meshes
         candidates = resolve_mesh_path(spec.filename, urdf_path)
-        found = next((c for c in candidates if c.is_file()), candidates[0])
+        found = next((c for c in candidates if c.is_file()), None)
+        if found is None:
+            tried = ", ".join(str(c) for c in candidates)
+            raise GripperFormatError(f"mesh file {spec.filename!r} not found (tried {tried}).",
+                                     path=urdf_path, field=spec.field,
+                                     fix="fix the filename (relative to the URDF's folder).")
         if found not in cache:
             cache[found] = load_mesh_file(found, source=urdf_path, field=spec.field)
         mesh = cache[found].copy()
@@ -411,3 +420,52 @@ def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
     if mesh.is_watertight and mesh.is_winding_consistent and mesh.volume < 0:
         mesh.invert()
     return mesh
+
+
+# ------------------------------------------------------------------- patch geometry
+
+
+def consistent_flips(patch: trimesh.Trimesh, labels: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Per face, whether to flip it so each component is wound consistently."""
+    n = len(patch.faces)
+    adj, edges = patch.face_adjacency, patch.face_adjacency_edges
+    faces = patch.faces
+
+    def forward(f: NDArray[np.int64]) -> NDArray[np.bool_]:
+        a, b = faces[f], np.roll(faces[f], -1, axis=1)
+        return np.any((a == edges[:, :1]) & (b == edges[:, 1:]), axis=1)
+
+    mismatch = forward(adj[:, 0]) == forward(adj[:, 1])  # a shared edge run the same way
+    adj, first = np.unique(np.sort(adj, axis=1), axis=0, return_index=True)
+    graph = coo_matrix((mismatch[first] + 1.0, (adj[:, 0], adj[:, 1])), shape=(n, n)).tocsr()
+    graph = graph + graph.T
+    parent = np.arange(n)
+    for root in np.unique(labels, return_index=True)[1]:
+        order, pred = breadth_first_order(graph, int(root), directed=False)
+        parent[order[1:]] = pred[order[1:]]
+    parity = np.asarray(graph[np.arange(n), parent]).ravel() == 2.0
+    while np.any(parent != parent[parent]):  # pointer jumping: parity to the root
+        parity, parent = parity ^ parity[parent], parent[parent]
+    return parity
+
+
+@numba.njit(cache=True)
+def winding_numbers(tris, pts):  # type: ignore[no-untyped-def]
+    """Generalised winding number of the triangles ``tris`` (F, 3, 3) at ``pts`` (n, 3)."""
+    out = np.zeros(pts.shape[0])
+    for i in range(pts.shape[0]):
+        total = 0.0
+        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+        for f in range(tris.shape[0]):
+            ax, ay, az = tris[f, 0, 0] - px, tris[f, 0, 1] - py, tris[f, 0, 2] - pz
+            bx, by, bz = tris[f, 1, 0] - px, tris[f, 1, 1] - py, tris[f, 1, 2] - pz
+            cx, cy, cz = tris[f, 2, 0] - px, tris[f, 2, 1] - py, tris[f, 2, 2] - pz
+            la = np.sqrt(ax * ax + ay * ay + az * az)
+            lb = np.sqrt(bx * bx + by * by + bz * bz)
+            lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+            det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+            div = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc
+                   + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb)
+            total += 2.0 * np.arctan2(det, div)
+        out[i] = total / (4.0 * np.pi)
+    return out

@@ -23,9 +23,9 @@ component of the patch:
 
 1. Faces are first wound consistently within the component (the orientation that
    agrees with the file's winding on most of the area is kept).
-2. For up to 64 faces per component, the points ``c + eps * n`` and ``c - eps * n``
-   (``c`` the face centre, ``n`` its normal, ``eps`` = 1 mm, then 0.1 mm for thin
-   parts) are tested against the closed (watertight) parts of the finger link's own
+2. For up to 64 faces per component (1024 in all), the points ``c + eps * n`` and
+   ``c - eps * n`` (``c`` the face centre, ``n`` its normal, ``eps`` = 1 mm, then 0.1 mm
+   for thin parts) are tested against the closed (watertight) parts of the finger link's own
    collision mesh with the generalised winding number. A face votes "outward" when the
    point behind it is inside the link and the point in front is outside, "inward" for
    the reverse, and not at all otherwise. The component is flipped when the
@@ -50,12 +50,9 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, cast
 
-import numba
 import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import breadth_first_order
 
 from isfgrasp import _urdf
 from isfgrasp._kinematics import KinematicTable, chain_pose
@@ -82,10 +79,10 @@ class Finger:
     link_index : int
         Index of ``link`` in ``gripper.table.link_names``.
     points : (n, 3) float, metres
-        Patch samples in the link frame.
+        Patch samples in the link frame (read-only array).
     normals : (n, 3) float
         Unit normals at ``points``, link frame, pointing out of the finger towards the
-        workpiece.
+        workpiece (read-only array).
     patch : trimesh.Trimesh
         The patch triangles in the link frame, wound so face normals point outward.
     """
@@ -290,8 +287,33 @@ def gripper_from_urdf(
 ) -> Gripper:
     """Build a gripper from a URDF and finger entries like the TOML's ``[[fingers]]``.
 
-    Relative ``contact_mesh`` paths are relative to the URDF's folder. ``initial`` is a
-    mapping joint name -> value or a ``(k,)`` vector. See :func:`load_gripper`.
+    Parameters
+    ----------
+    urdf_path : str or Path
+    fingers : list of dict
+        Entries with ``link`` and one of ``contact_mesh`` (a path, relative paths are
+        relative to the URDF's folder) or ``contact_faces`` (``{"normal": [x, y, z],
+        "max_angle_deg": a}``, link frame).
+    name : str, optional
+        Default: the URDF's robot name.
+    base_link : str, optional
+        Default: the URDF's root link (which must be unique).
+    approach : (3,) float, optional
+        Approach direction in the base frame; default ``+z``.
+    initial : mapping of str to float, or (k,) float, optional
+        Start values of the actuated joints; default: middle of the limits (0 for
+        continuous joints).
+    patch_spacing : float, metres
+        Approximate distance between patch samples.
+
+    Returns
+    -------
+    Gripper
+
+    Raises
+    ------
+    GripperFormatError
+        For any problem in the URDF, the meshes or the finger entries.
     """
     return _build(Path(urdf_path), fingers, name=name, base_link=base_link, approach=approach,
                   initial=initial, patch_spacing=patch_spacing, source=None)
@@ -306,6 +328,9 @@ def _build(urdf_path: Path, fingers: Any, *, name: str | None, base_link: str | 
             and patch_spacing > 0):
         raise InputError(f"patch_spacing must be a positive number of metres, got "
                          f"{patch_spacing!r}.", field="patch_spacing", fix="e.g. 0.001.")
+    if source is not None and not urdf_path.is_file():
+        raise GripperFormatError(f"URDF file not found: {urdf_path}.", path=source, field="urdf",
+                                 fix="give the URDF's path relative to this file.")
     model = _urdf.parse_urdf(urdf_path)
     if base_link is None:
         roots = model.roots()
@@ -353,8 +378,7 @@ def _build(urdf_path: Path, fingers: Any, *, name: str | None, base_link: str | 
     gripper = Gripper(
         name=name or model.name or (source or urdf_path).name.split(".")[0],
         path=source, urdf_path=urdf_path, base_link=base_link,
-        approach=_vector(approach, "approach", source) if approach is not None
-        else np.array([0.0, 0.0, 1.0]),
+        approach=_vector([0.0, 0.0, 1.0] if approach is None else approach, "approach", source),
         table=table, initial=q0, fingers=built, link_meshes=link_meshes,
     )
     _sanity_warnings(gripper, approach_given=approach is not None)
@@ -371,9 +395,7 @@ def _vector(value: Any, field: str, source: Path | None) -> Array:
         raise GripperFormatError(f"expected three finite numbers, not all zero, got "
                                  f"{value!r}.", path=source, field=field,
                                  fix=f"write {field} = [x, y, z].")
-    v = v / np.linalg.norm(v)
-    v.flags.writeable = False
-    return v
+    return np.asarray(v / np.linalg.norm(v))
 
 
 def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel,
@@ -414,6 +436,7 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
                                  path=source, field=field, fix="give a non-degenerate patch.")
     patch = _orient_patch(patch, parts.get(link, []), where=f"{source or model.path}: {field}")
     points, normals = sample_patch(patch, spacing)
+    points.flags.writeable = normals.flags.writeable = False
     return Finger(link, table.link_index(link), points, normals, patch)
 
 
@@ -449,7 +472,9 @@ def _select_faces(spec: Any, mesh: trimesh.Trimesh | None, *, source: Path | Non
 
 def _initial(table: KinematicTable, initial: Any, source: Path | None) -> Array:
     lo, hi = table.lower, table.upper
-    q = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.clip(0.0, lo, hi))
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    q = np.clip(0.0, lo, hi)  # unbounded (continuous) joints start at 0
+    q[bounded] = 0.5 * (lo[bounded] + hi[bounded])
     names = table.actuated_names
     if initial is None:
         pass
@@ -477,7 +502,6 @@ def _initial(table: KinematicTable, initial: Any, source: Path | None) -> Array:
         raise GripperFormatError(f"{q[k]} is outside the limits [{lo[k]}, {hi[k]}].",
                                  path=source, field=f"initial.{names[k]}",
                                  fix="give a value within the joint's <limit>.")
-    q.flags.writeable = False
     return np.asarray(q)
 
 
@@ -521,7 +545,11 @@ def sample_patch(patch: trimesh.Trimesh, spacing: float, *, seed: int = 0,
     -------
     points, normals : (n, 3) float
     """
-    n_dense = int(np.clip(np.ceil(density * patch.area / spacing**2), 256, 2_000_000))
+    wanted = int(np.ceil(density * patch.area / spacing**2))
+    n_dense = int(np.clip(wanted, 256, 2_000_000))
+    if n_dense < wanted:
+        logger.warning("patch of %.3g m^2 at spacing %g m: dense sampling capped at %d points, "
+                       "some voxels may stay empty", patch.area, spacing, n_dense)
     points, face = trimesh.sample.sample_surface(patch, n_dense, seed=seed)
     points = np.asarray(points, dtype=np.float64)
     keys = np.floor(points / spacing).astype(np.int64)
@@ -541,51 +569,6 @@ def _flip_faces(faces: NDArray[np.int64], flip: NDArray[np.bool_]) -> None:
     faces[flip] = faces[flip][:, ::-1]
 
 
-def _consistent_flips(patch: trimesh.Trimesh, labels: NDArray[np.int64]) -> NDArray[np.bool_]:
-    """Per face, whether to flip it so each component is wound consistently."""
-    n = len(patch.faces)
-    adj, edges = patch.face_adjacency, patch.face_adjacency_edges
-    faces = patch.faces
-
-    def forward(f: NDArray[np.int64]) -> NDArray[np.bool_]:
-        a, b = faces[f], np.roll(faces[f], -1, axis=1)
-        return np.any((a == edges[:, :1]) & (b == edges[:, 1:]), axis=1)
-
-    mismatch = forward(adj[:, 0]) == forward(adj[:, 1])  # a shared edge run the same way
-    graph = coo_matrix((mismatch + 1.0, (adj[:, 0], adj[:, 1])), shape=(n, n)).tocsr()
-    graph = graph + graph.T
-    parent = np.arange(n)
-    for root in np.unique(labels, return_index=True)[1]:
-        order, pred = breadth_first_order(graph, int(root), directed=False)
-        parent[order[1:]] = pred[order[1:]]
-    parity = np.asarray(graph[np.arange(n), parent]).ravel() == 2.0
-    while np.any(parent != parent[parent]):  # pointer jumping: parity to the root
-        parity, parent = parity ^ parity[parent], parent[parent]
-    return parity
-
-
-@numba.njit(cache=True)
-def _winding_numbers(tris, pts):  # type: ignore[no-untyped-def]
-    """Generalised winding number of the triangles ``tris`` (F, 3, 3) at ``pts`` (n, 3)."""
-    out = np.zeros(pts.shape[0])
-    for i in range(pts.shape[0]):
-        total = 0.0
-        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-        for f in range(tris.shape[0]):
-            ax, ay, az = tris[f, 0, 0] - px, tris[f, 0, 1] - py, tris[f, 0, 2] - pz
-            bx, by, bz = tris[f, 1, 0] - px, tris[f, 1, 1] - py, tris[f, 1, 2] - pz
-            cx, cy, cz = tris[f, 2, 0] - px, tris[f, 2, 1] - py, tris[f, 2, 2] - pz
-            la = np.sqrt(ax * ax + ay * ay + az * az)
-            lb = np.sqrt(bx * bx + by * by + bz * bz)
-            lc = np.sqrt(cx * cx + cy * cy + cz * cz)
-            det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-            div = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc
-                   + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb)
-            total += 2.0 * np.arctan2(det, div)
-        out[i] = total / (4.0 * np.pi)
-    return out
-
-
 def _orient_patch(patch: trimesh.Trimesh, link_parts: list[trimesh.Trimesh], *,
                   where: str, per_component: int = 64) -> trimesh.Trimesh:
     """The patch re-wound so face normals point out of the link (module docstring)."""
@@ -595,7 +578,7 @@ def _orient_patch(patch: trimesh.Trimesh, link_parts: list[trimesh.Trimesh], *,
     labels = trimesh.graph.connected_component_labels(patch.face_adjacency, node_count=n)
     n_comp = int(labels.max()) + 1
     if not patch.is_winding_consistent:
-        flip = _consistent_flips(patch, labels)
+        flip = _urdf.consistent_flips(patch, labels)
         keep_file = np.bincount(labels, np.where(flip, -area, area), minlength=n_comp) >= 0
         flip ^= ~keep_file[labels]
         _flip_faces(faces, flip)
@@ -607,12 +590,14 @@ def _orient_patch(patch: trimesh.Trimesh, link_parts: list[trimesh.Trimesh], *,
         order = np.lexsort((rng.random(n) + (area <= 0), labels))
         rank = np.arange(n) - np.searchsorted(labels[order], labels[order])
         test = order[rank < per_component]
+        if len(test) > 16 * per_component:  # many small components: vote on a subset
+            test = np.sort(rng.choice(test, 16 * per_component, replace=False))
         oriented = trimesh.Trimesh(patch.vertices, faces, process=False)
         c, nrm = oriented.triangles_center[test], oriented.face_normals[test]
         tris = np.ascontiguousarray(np.concatenate([m.triangles for m in solids]))
         votes = np.zeros(len(test))
         for eps in (1e-3, 1e-4):  # a thin finger may only decide at the smaller offset
-            w = _winding_numbers(tris, np.concatenate([c + eps * nrm, c - eps * nrm]))
+            w = _urdf.winding_numbers(tris, np.concatenate([c + eps * nrm, c - eps * nrm]))
             d = w[len(test):] - w[:len(test)]  # inside behind minus inside in front
             votes = np.where(votes == 0, np.where(d > 0.5, 1.0, np.where(d < -0.5, -1.0, 0.0)),
                              votes)
