@@ -214,3 +214,14 @@ def three_finger_urdf(directory: Path) -> Path:
                       mimic=(prox, -0.5, 0.3)),
         ]
     return write_urdf(directory / "three.urdf", links, joints, name="three")
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def benchmark_objects_dir() -> Path | None:
+    """``shared/objects`` (benchmark meshes and ``objects.json``), or ``None`` if absent."""
+    for candidate in (REPO.parent / "shared", Path("/work/shared")):
+        if (candidate / "objects" / "objects.json").is_file():
+            return candidate / "objects"
+    return None

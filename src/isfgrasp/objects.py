@@ -189,8 +189,8 @@ def load_object(
                                   path=path)
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise ObjectFormatError(
-            f"a {suffix[1:]} mesh needs faces but this file has none "
-            f"({type(loaded).__name__}).", path=path, field="faces",
+            f"{suffix} is a mesh format but the file has no faces (trimesh read a "
+            f"{type(loaded).__name__}).", path=path, field="faces",
             fix="for a point cloud use .ply without faces, .pcd, .xyz or .npy.")
     return object_from_mesh(loaded, scale=factor, path=path)
 
@@ -426,25 +426,39 @@ def voxel_downsample(points: ArrayLike, spacing: float,
         Increasing indices into ``points``; take ``points[idx]`` (and ``normals[idx]``).
     """
     p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or not (math.isfinite(spacing) and spacing > 0):
+        raise ObjectFormatError(f"need (n, 3) points and a positive spacing, got shape "
+                                f"{p.shape} and spacing {spacing!r}.", field="spacing",
+                                fix="pass points as (n, 3) and the spacing in metres.")
     if len(p) == 0:
         return np.zeros(0, dtype=np.int64)
-    cell = np.floor((p - p.min(axis=0)) / spacing)
-    d2 = (((p - p.min(axis=0)) / spacing - cell - 0.5) ** 2).sum(axis=1)
-    keys = [cell[:, 2], cell[:, 1], cell[:, 0]]
-    first, group = _group_firsts(d2, keys)
+    scaled = (p - p.min(axis=0)) / spacing
+    cell = np.floor(scaled).astype(np.int64)
+    d2 = ((scaled - cell - 0.5) ** 2).sum(axis=1)
+    dims = cell.max(axis=0) + 1
+    if float(np.prod(dims.astype(np.float64))) < 2.0**60:
+        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    else:  # a grid too large for one int64 key
+        key = np.unique(cell, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    first, group = _group_firsts(d2, key)
     if normals is not None:
         n = np.asarray(normals, dtype=np.float64)
         against = np.einsum("ij,ij->i", n, n[first[group]]) < 0
-        first, _ = _group_firsts(d2, [against, *keys])
+        first, _ = _group_firsts(d2, 2 * key + against)
     return np.sort(first)
 
 
-def _group_firsts(d2: Array, keys: list[NDArray]) -> tuple[NDArray[np.int64], NDArray]:
-    """Per group of equal ``keys`` the index with the smallest ``d2``, and each point's
+def _group_firsts(d2: Array, key: NDArray[np.int64]) -> tuple[NDArray[np.int64],
+                                                              NDArray[np.int64]]:
+    """Per group of equal ``key`` the index with the smallest ``d2``, and each point's
     group number."""
-    order = np.lexsort((d2, *keys))
-    new = np.ones(len(order), dtype=bool)
-    new[1:] = np.any([k[order[1:]] != k[order[:-1]] for k in keys], axis=0)
+    if len(key) and key.max() < 2**41:  # one int64 sort key: the group, then d2 in 21 bits
+        rank = np.minimum(d2 * (2**21 / 0.75), 2**21 - 1).astype(np.int64)
+        order = np.argsort(key * 2**21 + rank)
+    else:
+        order = np.lexsort((d2, key))
+    sorted_key = key[order]
+    new = np.r_[True, sorted_key[1:] != sorted_key[:-1]]
     group = np.empty(len(order), dtype=np.int64)
     group[order] = np.cumsum(new) - 1
     return order[new], group
@@ -632,7 +646,8 @@ def _outward_faces(v: Array, f: NDArray[np.int64]) -> NDArray[np.int64]:
 def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | None:
     """Warn when the object's size does not fit a jaw opening ``jaw_min``-``jaw_max``.
 
-    The size is the box along the principal axes of ``obj.points``. The object is
+    The size is the minimum-volume oriented bounding box of ``obj.points``
+    (``trimesh.bounds.oriented_bounds``; the principal-axes box if that fails). The object is
     implausible when even its thinnest side is over ten times ``jaw_max`` or its longest
     side is below ``jaw_min``. The warning suggests the units (m, cm, mm) under which the
     file's thinnest side falls in (or nearest to) the jaw range.
@@ -645,9 +660,11 @@ def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | Non
     if not (0 < jaw_min <= jaw_max < math.inf):
         raise InputError(f"jaw range {jaw_min!r}-{jaw_max!r} m is not 0 < min <= max.",
                          field="jaw", fix="pass the jaw's opening range in metres.")
-    p = obj.points - obj.points.mean(axis=0)
-    axes = np.linalg.eigh(p.T @ p)[1] if len(p) > 1 else np.eye(3)
-    extent = np.ptp(p @ axes, axis=0)
+    try:  # the minimum-volume box, as objects.json defines the benchmark scales
+        extent = np.asarray(trimesh.bounds.oriented_bounds(obj.points)[1], dtype=np.float64)
+    except Exception:  # flat or tiny clouds trip qhull: take the principal-axes box
+        p = obj.points - obj.points.mean(axis=0)
+        extent = np.ptp(p @ np.linalg.eigh(p.T @ p)[1], axis=0)
     thin, across = float(extent.min()), float(extent.max())
     if thin <= 10 * jaw_max and across >= jaw_min:
         return None
