@@ -301,7 +301,9 @@ def test_check_scale_flags_unscaled_bunny_and_suggests_cm(caplog):
         text = check_scale(raw, jaw_min=0.01, jaw_max=0.03)
     assert text is not None and text in caplog.text
     assert "units are probably cm; pass --units cm or --scale 0.01" in text
-    assert f"({thin:.3g} m at its thinnest)" in text
+    centred = raw.points - raw.points.mean(axis=0)
+    box = np.ptp(centred @ np.linalg.svd(centred, full_matrices=False)[2].T, axis=0)
+    assert f"object is {box.max():.3g} m across ({box.min():.3g} m at its thinnest)" in text
     _, scaled = load_benchmark("bunny")
     assert check_scale(scaled, jaw_min=0.01, jaw_max=0.03) is None
 
@@ -569,5 +571,14 @@ def test_ply_with_empty_face_element_and_pcl_normal_names_is_a_cloud(tmp_path):
 
 def test_error_check_scale_jaw():
     obj = object_from_mesh(cube_mesh())
-    with pytest.raises(InputError, match="jaw range 0.03-0.01 m is not 0 < min <= max"):
+    with pytest.raises(InputError, match="jaw range 0.03-0.01 m is not 0 <= min <= max"):
         check_scale(obj, jaw_min=0.03, jaw_max=0.01)
+    with pytest.raises(InputError, match="jaw range"):
+        check_scale(obj, jaw_min=0.0, jaw_max=0.0)
+
+
+@needs_benchmark
+def test_check_scale_accepts_a_jaw_that_closes_fully():
+    _, raw = load_benchmark("bunny", scaled=False)
+    text = check_scale(raw, jaw_min=0.0, jaw_max=0.03)
+    assert text is not None and "probably cm" in text

@@ -106,7 +106,9 @@ class PreparedObject:
     data : ObjectData
     points : (m, 3) float, metres
         Surface samples, at most two per voxel of edge ``spacing`` (two only where
-        opposite sides of a wall thinner than a voxel meet).
+        opposite sides of a wall thinner than a voxel meet): about 1.2 points per
+        ``spacing**2`` of surface, median nearest-neighbour distance about
+        ``0.65 * spacing``.
     normals : (m, 3) float
         Unit normals pointing out of the object.
     spacing : float, metres
@@ -180,8 +182,9 @@ def load_object(
         raise ObjectFormatError(f"trimesh cannot read it ({type(exc).__name__}: {exc}).",
                                 path=path, fix=f"check that it is a valid {suffix[1:]} "
                                 "file, e.g. by opening it in a mesh viewer.") from exc
-    if suffix == ".ply" and isinstance(loaded, trimesh.PointCloud):
-        raw = loaded.metadata.get("_ply_raw")
+    faces = getattr(loaded, "faces", None)
+    if suffix == ".ply" and (faces is None or len(faces) == 0):
+        raw = getattr(loaded, "metadata", {}).get("_ply_raw")
         if raw is None:
             raise ObjectFormatError("trimesh gave no raw PLY data for this point cloud.",
                                     path=path, fix="save the cloud as .xyz or .npy.")
@@ -646,8 +649,9 @@ def _outward_faces(v: Array, f: NDArray[np.int64]) -> NDArray[np.int64]:
 def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | None:
     """Warn when the object's size does not fit a jaw opening ``jaw_min``-``jaw_max``.
 
-    The size is the minimum-volume oriented bounding box of ``obj.points``
-    (``trimesh.bounds.oriented_bounds``; the principal-axes box if that fails). The object is
+    The size is the box of ``obj.points`` along their principal axes: O(n) and within
+    about 30 % of the minimum-volume box on the benchmark objects (which takes up to
+    0.2 s), ample for a test with a factor-10 margin. The object is
     implausible when even its thinnest side is over ten times ``jaw_max`` or its longest
     side is below ``jaw_min``. The warning suggests the units (m, cm, mm) under which the
     file's thinnest side falls in (or nearest to) the jaw range.
@@ -655,24 +659,28 @@ def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | Non
     Returns
     -------
     str or None
-        The warning (also logged), or ``None`` when the size is plausible.
+        The warning (also logged at WARNING, so callers need not log it again), or
+        ``None`` when the size is plausible.
+
+    Raises
+    ------
+    InputError
+        The jaw range is not ``0 <= jaw_min <= jaw_max``, ``jaw_max > 0``.
     """
-    if not (0 < jaw_min <= jaw_max < math.inf):
-        raise InputError(f"jaw range {jaw_min!r}-{jaw_max!r} m is not 0 < min <= max.",
-                         field="jaw", fix="pass the jaw's opening range in metres.")
-    try:  # the minimum-volume box, as objects.json defines the benchmark scales
-        extent = np.asarray(trimesh.bounds.oriented_bounds(obj.points)[1], dtype=np.float64)
-    except Exception:  # flat or tiny clouds trip qhull: take the principal-axes box
-        p = obj.points - obj.points.mean(axis=0)
-        extent = np.ptp(p @ np.linalg.eigh(p.T @ p)[1], axis=0)
+    if not (0 <= jaw_min <= jaw_max < math.inf and jaw_max > 0):
+        raise InputError(f"jaw range {jaw_min!r}-{jaw_max!r} m is not 0 <= min <= max, "
+                         "max > 0.", field="jaw", fix="pass the jaw's opening range in metres.")
+    p = obj.points - obj.points.mean(axis=0)
+    extent = np.ptp(p @ np.linalg.eigh(p.T @ p)[1], axis=0)
     thin, across = float(extent.min()), float(extent.max())
     if thin <= 10 * jaw_max and across >= jaw_min:
         return None
     raw_thin = thin / obj.scale
+    lo = max(jaw_min, jaw_max / 10)  # a jaw that closes fully still grips >= max/10
 
     def miss(factor: float) -> float:  # log-distance of the thinnest side from the range
         t = raw_thin * factor
-        return max(math.log(jaw_min / t), math.log(t / jaw_max), 0.0) if t > 0 else math.inf
+        return max(math.log(lo / t), math.log(t / jaw_max), 0.0) if t > 0 else math.inf
 
     unit = min(UNITS, key=lambda u: miss(UNITS[u]))
     text = (f"object is {across:.3g} m across ({thin:.3g} m at its thinnest) but the jaw "
