@@ -1,0 +1,128 @@
+"""Nearest-neighbour lookup on object surface samples for compiled code.
+
+The object's surface samples are bucketed into a dense grid of cubic cells over the
+object's bounding box grown by a margin. Each cell stores a short list of candidate
+points; a query takes the closest candidate of its cell.
+
+Exactness: for a cell whose centre ``c`` lies within ``band`` of the surface, the list
+holds every sample within ``d_c + sqrt(3) h`` of ``c`` (``d_c`` the distance from ``c``
+to its nearest sample, ``h`` the cell size). By the triangle inequality this contains
+the true nearest neighbour of every query inside the cell, so queries near the surface
+are exact. Cells farther out store only the sample nearest their centre; queries there
+(only far from the surface, where correspondences are coarse anyway) are approximate, off
+by at most ``sqrt(3) h`` in distance. Queries outside the grid are clamped to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class CandidateGrid:
+    """Cell-candidate lists over a dense grid (see module docstring)."""
+
+    origin: Array  # (3,) corner of cell (0, 0, 0)
+    cell: float  # cell edge length, metres
+    shape: NDArray[np.int64]  # (3,) cells per axis
+    start: NDArray[np.int64]  # (n_cells + 1,) CSR offsets into ``index``
+    index: NDArray[np.int64]  # candidate sample indices
+    band: float  # distance from the surface within which queries are exact
+
+    def query(self, points: Array, samples: Array) -> tuple[NDArray[np.int64], Array]:
+        """Nearest sample index and distance for ``points`` (n, 3)."""
+        p = np.ascontiguousarray(points, dtype=np.float64)
+        idx = np.empty(len(p), dtype=np.int64)
+        dist = np.empty(len(p))
+        grid_query(self.origin, self.cell, self.shape, self.start, self.index, samples, p, idx,
+                   dist)
+        return idx, dist
+
+
+def build_candidate_grid(
+    samples: Array, *, margin: float, band: float, cell: float | None = None,
+    max_cells: int = 4_000_000,
+) -> CandidateGrid:
+    """Build the grid for surface ``samples`` (m, 3).
+
+    Parameters
+    ----------
+    samples : (m, 3) float, metres
+    margin : float, metres
+        How far beyond the samples' bounding box the grid reaches.
+    band : float, metres
+        Queries closer than this to the nearest sample are exact.
+    cell : float, optional
+        Cell edge; default twice the median sample spacing, enlarged if the grid would
+        exceed ``max_cells``.
+    """
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    tree = cKDTree(samples)
+    if cell is None:
+        d, _ = tree.query(samples, k=2)
+        cell = 2.0 * float(np.median(d[:, 1]))
+    lo = samples.min(axis=0) - margin
+    hi = samples.max(axis=0) + margin
+    extent = hi - lo
+    cell = max(cell, float(np.prod(extent) / max_cells) ** (1.0 / 3.0))
+    shape = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+    axes = [lo[i] + (np.arange(shape[i]) + 0.5) * cell for i in range(3)]
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    d_c, nearest = tree.query(centres)
+    near = np.flatnonzero(d_c <= band + cell)
+    radius = d_c[near] + np.sqrt(3.0) * cell
+    counts = np.ones(len(centres), dtype=np.int64)
+    lists = tree.query_ball_point(centres[near], radius, return_sorted=False)
+    lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    counts[near] = lens
+    start = np.zeros(len(centres) + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    index = np.empty(start[-1], dtype=np.int64)
+    index[start[:-1]] = nearest  # far cells: one candidate
+    if len(near):
+        flat = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        pos = np.repeat(start[near], lens) + (
+            np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
+        )
+        index[pos] = flat
+    return CandidateGrid(lo, float(cell), shape, start, index, float(band))
+
+
+@numba.njit(cache=True, inline="always")
+def nearest_one(origin, cell, shape, start, index, samples, x, y, z):  # type: ignore[no-untyped-def]
+    """Index of and squared distance to the nearest sample of point (x, y, z)."""
+    i = int(np.floor((x - origin[0]) / cell))
+    j = int(np.floor((y - origin[1]) / cell))
+    k = int(np.floor((z - origin[2]) / cell))
+    i = min(max(i, 0), shape[0] - 1)
+    j = min(max(j, 0), shape[1] - 1)
+    k = min(max(k, 0), shape[2] - 1)
+    c = (i * shape[1] + j) * shape[2] + k
+    best = -1
+    best_d = np.inf
+    for s in range(start[c], start[c + 1]):
+        q = index[s]
+        dx = samples[q, 0] - x
+        dy = samples[q, 1] - y
+        dz = samples[q, 2] - z
+        d = dx * dx + dy * dy + dz * dz
+        if d < best_d:
+            best_d = d
+            best = q
+    return best, best_d
+
+
+@numba.njit(cache=True)
+def grid_query(origin, cell, shape, start, index, samples, pts, out_idx, out_dist):  # type: ignore[no-untyped-def]
+    for n in range(pts.shape[0]):
+        b, d = nearest_one(origin, cell, shape, start, index, samples, pts[n, 0], pts[n, 1],
+                           pts[n, 2])
+        out_idx[n] = b
+        out_dist[n] = np.sqrt(d)

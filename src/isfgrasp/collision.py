@@ -1,0 +1,391 @@
+"""Collision of the posed gripper with the object.
+
+Two complementary tests, both on every link of the gripper at its final joint values:
+
+- **Meshes** (exact): python-fcl BVH-BVH collision of each link's collision mesh with the
+  object mesh. Surface intersection tests miss a link buried wholly inside the object, so
+  a guard also tests the link's surface samples against the object's signed distance.
+- **Point clouds**: the cloud points are looked up in each link's signed-distance grid
+  (link frame, precomputed once per gripper); a point deeper than ``tolerance`` inside a
+  link is a collision. A link poking through the seen surface leaves that surface's
+  points inside it, so it is caught too; unseen space is not presumed occupied.
+
+``depth`` is always the deepest object point (dense mesh samples or cloud points) inside
+any link, from the link grids.
+
+Signed distance to the object (positive outside) treats each object sample ``q`` as a
+disc of radius ``surfel_radius`` in its tangent plane: the distance to the nearest
+sample's disc, signed by the side of its plane. Only values within ``NEAR`` (3 mm) of a
+sample are trusted for depths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import fcl
+import numba
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+from pykdtree.kdtree import KDTree
+
+from ._kinematics import chain_pose
+from ._nn import nearest_one
+
+if TYPE_CHECKING:
+    from .fitting import ObjectIndex
+    from .gripper import Gripper
+
+__all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class LinkGeometry:
+    """Per-link collision data of a gripper, built once.
+
+    ``samples``/``sample_link`` are surface samples of every link (link frames) and the
+    link index they belong to; ``sdf`` holds, flattened, one signed-distance grid per
+    link (negative inside), grid ``i`` at ``sdf[sdf_start[i]:]`` with corner
+    ``sdf_origin[i]``, node pitch ``sdf_pitch[i]`` and ``sdf_shape[i]`` nodes.
+    """
+
+    links: NDArray[np.int64]  # link indices (into the kinematic table) with geometry
+    names: tuple[str, ...]
+    bvh: tuple[fcl.BVHModel, ...]
+    samples: Array
+    sample_normals: Array
+    sample_link: NDArray[np.int64]  # position in ``links``
+    sdf: Array
+    sdf_start: NDArray[np.int64]
+    sdf_origin: Array
+    sdf_pitch: Array
+    sdf_shape: NDArray[np.int64]
+
+
+def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+    m = fcl.BVHModel()
+    m.beginModel(len(mesh.vertices), len(mesh.faces))
+    m.addSubModel(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32))
+    m.endModel()
+    return m
+
+
+def _sdf_grid(mesh: trimesh.Trimesh, pitch: float, margin: float,
+              max_nodes: int = 300_000) -> tuple[Array, Array, float, NDArray[np.int64]]:
+    """Signed distance on a node grid: distance to dense surface samples, sign from the
+    nearest sample's outward normal."""
+    lo = mesh.bounds[0] - margin
+    hi = mesh.bounds[1] + margin
+    pitch = max(pitch, float(np.prod(hi - lo) / max_nodes) ** (1.0 / 3.0))
+    shape = np.ceil((hi - lo) / pitch).astype(np.int64) + 1
+    n_dense = int(min(100_000, max(2000, mesh.area / (0.5 * pitch) ** 2)))
+    pts, fi = trimesh.sample.sample_surface(mesh, n_dense, seed=7)
+    nrm = mesh.face_normals[fi]
+    axes = [lo[i] + np.arange(shape[i]) * pitch for i in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    d, j = KDTree(np.ascontiguousarray(pts)).query(nodes)
+    j = j.astype(np.int64)
+    sign = np.where(np.einsum("ij,ij->i", nodes - pts[j], nrm[j]) < 0.0, -1.0, 1.0)
+    return (d * sign).astype(np.float64), lo, pitch, shape
+
+
+_GEOMETRY_CACHE: dict[int, LinkGeometry] = {}
+
+NEAR = 0.003
+"""Within this distance of the nearest object sample, signed distances are point-to-plane
+and reliable; beyond it they are point-to-point with the sign of the nearest normal."""
+
+
+def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
+                  sdf_pitch: float = 0.0004) -> LinkGeometry:
+    """Collision data for ``gripper`` (memoised per gripper object)."""
+    key = id(gripper)
+    cached = _GEOMETRY_CACHE.get(key)
+    if cached is not None:
+        return cached
+    names = tuple(n for n in gripper.table.link_names if n in gripper.link_meshes)
+    links = np.array([gripper.table.link_index(n) for n in names], dtype=np.int64)
+    bvh, samples, normals, owner = [], [], [], []
+    sdf, start, origin, pitch, shape = [], [0], [], [], []
+    for i, name in enumerate(names):
+        mesh = gripper.link_meshes[name]
+        bvh.append(_bvh(mesh))
+        n = int(max(50, mesh.area / sample_spacing**2))
+        p, fi = trimesh.sample.sample_surface(mesh, n, seed=3)
+        samples.append(p)
+        normals.append(mesh.face_normals[fi])
+        owner.append(np.full(len(p), i, dtype=np.int64))
+        g, lo, h, s = _sdf_grid(mesh, sdf_pitch, margin=0.002)
+        sdf.append(g)
+        start.append(start[-1] + len(g))
+        origin.append(lo)
+        pitch.append(h)
+        shape.append(s)
+    geo = LinkGeometry(
+        links, names, tuple(bvh), np.ascontiguousarray(np.concatenate(samples)),
+        np.ascontiguousarray(np.concatenate(normals)), np.concatenate(owner),
+        np.concatenate(sdf), np.array(start, dtype=np.int64), np.array(origin),
+        np.array(pitch), np.array(shape, dtype=np.int64),
+    )
+    _GEOMETRY_CACHE[key] = geo
+    return geo
+
+
+@numba.njit(cache=True)
+def _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, x, y, z):  # type: ignore[no-untyped-def]
+    """(signed distance, distance to the nearest sample, nearest sample) of one point.
+
+    Each object sample stands for a disc ("surfel") of radius ``rho`` in its tangent
+    plane; the distance is to that disc, signed by the side of the plane.
+    """
+    b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, obj_p, x, y, z)
+    dx = x - obj_p[b, 0]
+    dy = y - obj_p[b, 1]
+    dz = z - obj_p[b, 2]
+    s = dx * obj_n[b, 0] + dy * obj_n[b, 1] + dz * obj_n[b, 2]
+    d = np.sqrt(d2)
+    tang = np.sqrt(max(d2 - s * s, 0.0))
+    over = max(tang - rho, 0.0)
+    mag = np.sqrt(s * s + over * over)
+    return (mag if s >= 0.0 else -mag), d, b
+
+
+@numba.njit(cache=True)
+def link_samples_sd(T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, out_sd, out_d, out_nn):  # type: ignore[no-untyped-def]
+    """Signed distance to the object of every link sample at pose ``T``, joints ``q``,
+    with the distance to the nearest object sample and its index."""
+    W = np.empty((links.shape[0], 4, 4))
+    for i in range(links.shape[0]):
+        L = links[i]
+        W[i] = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+    for s in range(samples.shape[0]):
+        M = W[owner[s]]
+        x = M[0, 0] * samples[s, 0] + M[0, 1] * samples[s, 1] + M[0, 2] * samples[s, 2] + M[0, 3]
+        y = M[1, 0] * samples[s, 0] + M[1, 1] * samples[s, 1] + M[1, 2] * samples[s, 2] + M[1, 3]
+        z = M[2, 0] * samples[s, 0] + M[2, 1] * samples[s, 1] + M[2, 2] * samples[s, 2] + M[2, 3]
+        sd, d, b = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
+                                    rho, x, y, z)
+        out_sd[s] = sd
+        out_d[s] = d
+        out_nn[s] = b
+
+
+@numba.njit(cache=True)
+def _trilinear(sdf, base, nx, ny, nz, u, v, w):  # type: ignore[no-untyped-def]
+    a = int(u)
+    b = int(v)
+    c = int(w)
+    fu = u - a
+    fv = v - b
+    fw = w - c
+    val = 0.0
+    for da in range(2):
+        for db in range(2):
+            for dc in range(2):
+                wt = (fu if da else 1 - fu) * (fv if db else 1 - fv) * (fw if dc else 1 - fw)
+                val += wt * sdf[base + ((a + da) * ny + (b + db)) * nz + (c + dc)]
+    return val
+
+
+@numba.njit(cache=True)
+def points_in_links(T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin, sdf_pitch, sdf_shape, pts, out_min, out_arg):  # type: ignore[no-untyped-def]
+    """Per link, the least signed distance to that link (negative = inside) of object
+    points ``pts`` (object frame), by trilinear interpolation in the link's grid, and the
+    point attaining it; +inf / -1 if no point lies within the grid."""
+    for i in range(links.shape[0]):
+        L = links[i]
+        M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+        R = M[:3, :3]
+        t = M[:3, 3]
+        best = np.inf
+        arg = -1
+        o = sdf_origin[i]
+        h = sdf_pitch[i]
+        nx, ny, nz = sdf_shape[i, 0], sdf_shape[i, 1], sdf_shape[i, 2]
+        base = sdf_start[i]
+        for s in range(pts.shape[0]):
+            dx = pts[s, 0] - t[0]
+            dy = pts[s, 1] - t[1]
+            dz = pts[s, 2] - t[2]
+            # link frame: R^T (p - t)
+            u = (R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz - o[0]) / h
+            v = (R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz - o[1]) / h
+            w = (R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz - o[2]) / h
+            if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
+                continue
+            val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
+            if val < best:
+                best = val
+                arg = s
+        out_min[i] = best
+        out_arg[i] = arg
+
+
+@numba.njit(cache=True)
+def sdf_gradient(sdf, base, origin, h, shape, p):  # type: ignore[no-untyped-def]
+    """Unit gradient (link frame) of a link's grid at link-frame point ``p``."""
+    g = np.zeros(3)
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    lim = np.array([nx - 1.0, ny - 1.0, nz - 1.0])
+    for k in range(3):
+        pp = p.copy()
+        pm = p.copy()
+        pp[k] += 0.5 * h
+        pm[k] -= 0.5 * h
+        up = (pp - origin) / h
+        um = (pm - origin) / h
+        for j in range(3):
+            up[j] = min(max(up[j], 0.0), lim[j] - 1e-9)
+            um[j] = min(max(um[j], 0.0), lim[j] - 1e-9)
+        g[k] = (_trilinear(sdf, base, nx, ny, nz, up[0], up[1], up[2])
+                - _trilinear(sdf, base, nx, ny, nz, um[0], um[1], um[2])) / h
+    n = np.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2)
+    if n > 0:
+        g /= n
+    return g
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """Result of a collision check.
+
+    ``collision`` is the verdict; ``depth`` (metres, >= 0) the deepest penetration seen
+    by the sampled tests (object points inside links, link samples inside the object);
+    ``link`` the first colliding link or ``None``.
+    """
+
+    collision: bool
+    depth: float
+    link: str | None
+
+
+def object_signed_distance(index: ObjectIndex, points: Array) -> Array:
+    """Signed distance (m, positive outside) of ``points`` (n, 3) to the object samples."""
+    g = index.grid
+    p = np.ascontiguousarray(points, np.float64)
+    out = np.empty(len(p))
+    _sd_many(g.origin, g.cell, g.shape, g.start, g.index, index.points, index.normals,
+             index.surfel_radius, p, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _sd_many(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, p, out):  # type: ignore[no-untyped-def]
+    for s in range(p.shape[0]):
+        out[s] = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
+                                  rho, p[s, 0], p[s, 1], p[s, 2])[0]
+
+
+class Collider:
+    """Collision checks of a gripper against one object.
+
+    Parameters
+    ----------
+    gripper : Gripper
+    index : ObjectIndex
+        The object's surface samples (for the signed distance of link samples).
+    mesh : trimesh.Trimesh, optional
+        The object mesh: enables the exact fcl test. Without it the object is a cloud.
+    cloud : (n, 3) float, optional
+        Object points tested against the link grids (default: the index samples): the
+        cloud itself, or dense samples of a mesh surface.
+    tolerance : float, metres
+        Penetration allowed before the sampled test (point clouds) calls it a collision.
+    """
+
+    def __init__(self, gripper: Gripper, index: ObjectIndex, *, mesh: trimesh.Trimesh | None = None,
+                 cloud: Array | None = None, tolerance: float = 0.0005) -> None:
+        self.gripper = gripper
+        self.index = index
+        self.geometry = link_geometry(gripper)
+        self.tolerance = float(tolerance)
+        self.cloud = np.ascontiguousarray(index.points if cloud is None else cloud, np.float64)
+        self._object = None
+        if mesh is not None:
+            self._object = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+            self._links = [fcl.CollisionObject(b, fcl.Transform()) for b in self.geometry.bvh]
+        t = gripper.table
+        self._kin = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
+                     t.chain_start)
+
+    def link_sample_distances(self, gripper2object: Array,
+                              q: Array) -> tuple[Array, Array, NDArray[np.int64]]:
+        """Per link sample: signed distance to the object, distance to the nearest object
+        sample (the signed value is trusted below ``NEAR``), and that sample's index."""
+        geo = self.geometry
+        sd = np.empty(len(geo.samples))
+        d = np.empty(len(geo.samples))
+        nn = np.empty(len(geo.samples), dtype=np.int64)
+        g = self.index.grid
+        link_samples_sd(np.ascontiguousarray(gripper2object, np.float64),
+                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.samples,
+                        geo.sample_link, g.origin, g.cell, g.shape, g.start, g.index,
+                        self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
+                        nn)
+        return sd, d, nn
+
+    def object_in_links(self, gripper2object: Array,
+                        q: Array) -> tuple[Array, NDArray[np.int64]]:
+        """Per link (order of ``geometry.names``), the least signed distance of the object
+        points to that link (negative: inside; +inf when none is within 2 mm of it) and
+        the index of the point attaining it (-1 if none)."""
+        geo = self.geometry
+        out = np.empty(len(geo.links))
+        arg = np.empty(len(geo.links), dtype=np.int64)
+        points_in_links(np.ascontiguousarray(gripper2object, np.float64),
+                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.sdf,
+                        geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, self.cloud,
+                        out, arg)
+        return out, arg
+
+    def link_normal(self, i: int, point_link: Array) -> Array:
+        """Outward unit normal (link frame) of link ``i`` (order of ``geometry.names``)
+        near ``point_link``, from its distance grid."""
+        geo = self.geometry
+        return np.asarray(sdf_gradient(geo.sdf, geo.sdf_start[i], geo.sdf_origin[i],
+                                       geo.sdf_pitch[i], geo.sdf_shape[i],
+                                       np.asarray(point_link, np.float64)))
+
+    def fcl_links(self, gripper2object: Array, q: Array) -> list[str]:
+        """Names of the links whose mesh intersects the object mesh (exact, meshes only)."""
+        if self._object is None:
+            return []
+        poses = self.gripper.table.link_poses(q)
+        T = np.asarray(gripper2object, np.float64)
+        hits = []
+        req = fcl.CollisionRequest()
+        for name, L, obj in zip(self.geometry.names, self.geometry.links, self._links,
+                                strict=True):
+            M = T @ poses[L]
+            obj.setTransform(fcl.Transform(M[:3, :3], M[:3, 3]))
+            res = fcl.CollisionResult()
+            if fcl.collide(obj, self._object, req, res):
+                hits.append(name)
+        return hits
+
+    def check(self, gripper2object: Array, q: Array) -> CollisionReport:
+        """Collision verdict of the whole posed gripper (see the module docstring)."""
+        geo = self.geometry
+        per_link, _ = self.object_in_links(gripper2object, q)
+        i_worst = int(np.argmin(per_link))
+        depth = max(0.0, -float(per_link[i_worst]))
+        if self._object is not None:
+            hits = self.fcl_links(gripper2object, q)
+            if hits:
+                return CollisionReport(True, depth, hits[0])
+            # No surface crossing: each link is wholly outside or wholly inside. The sign at
+            # the link sample nearest the object surface tells which.
+            sd, d, _ = self.link_sample_distances(gripper2object, q)
+            for i in range(len(geo.links)):
+                idx = np.flatnonzero(geo.sample_link == i)
+                j = idx[int(np.argmin(d[idx]))]
+                if sd[j] < 0.0:
+                    return CollisionReport(True, max(depth, -float(sd[j])), geo.names[i])
+            return CollisionReport(False, depth, None)
+        if depth > self.tolerance:
+            return CollisionReport(True, depth, geo.names[i_worst])
+        return CollisionReport(False, depth, None)

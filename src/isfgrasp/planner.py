@@ -1,0 +1,299 @@
+"""The grasp planner: guided sampling (paper Alg. 3) around ISF, settle, collision and
+ranking.
+
+For each of ``samples`` draws: choose the k-means centre of least average regret, a
+random orientation, run ISF from there, settle the fingers onto the surface (see
+:mod:`isfgrasp.quality`), check the whole posed gripper for collision, measure each
+finger's coverage, and update the regret with the ISF error and the collision penalty.
+Grasps that are collision-free and whose every finger covers at least ``min_coverage``
+of its patch are ranked by fit error, near-duplicates merged.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .collision import Collider
+from .errors import InputError
+from .fitting import FitConfig, FitResult, FingerSet, ObjectIndex, finger_set, index_object, isf
+from .frames import random_rotations
+from .objects import ObjectData, PreparedObject, check_scale, prepare_object
+from .quality import coverage, fit_statistics, settle
+from .sampling import RegretSampler, kmeans_centres, start_pose
+
+if TYPE_CHECKING:
+    from .gripper import Gripper
+
+__all__ = ["PlanConfig", "Grasp", "PlanResult", "Scene", "Planner", "plan_grasps"]
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Planner settings; defaults are the paper's where it gives them.
+
+    Attributes
+    ----------
+    samples : int
+        Ks, ISF runs (paper: 60).
+    clusters : int
+        K, k-means centres (paper: 6).
+    gamma : float
+        Collision penalty of the regret (paper: 0.2).
+    seed : int
+        Seeds k-means and the random orientations.
+    fit : FitConfig
+        ISF/IPFO settings (paper's defaults, with one-sided weighting of penetrating pairs).
+    spacing : float, metres
+        Object surface sample spacing.
+    clearance : float, metres
+        Distance from the surface at which settled fingers stop.
+    collision_tolerance : float, metres
+        Sampled penetration allowed before a pose counts as colliding.
+    min_coverage : float
+        Every finger must have at least this fraction of its patch within
+        ``coverage_distance`` of the surface.
+    coverage_distance : float, metres
+    merge_distance : float, metres
+    merge_angle_deg : float
+        Grasps closer than both are duplicates; the better one is kept.
+    viewpoint : (3,) float, optional
+        Camera position for orienting the normals of a point cloud.
+    collision_spacing : float, metres
+        Spacing of the dense mesh-surface samples tested against the link grids.
+    """
+
+    samples: int = 60
+    clusters: int = 6
+    gamma: float = 0.2
+    seed: int = 0
+    fit: FitConfig = field(default_factory=lambda: FitConfig(penetration_weight=3.0))
+    spacing: float = 0.0015
+    clearance: float = 0.0002
+    collision_tolerance: float = 0.0005
+    min_coverage: float = 0.15
+    coverage_distance: float = 0.0015
+    merge_distance: float = 0.002
+    merge_angle_deg: float = 10.0
+    viewpoint: tuple[float, float, float] | None = None
+    collision_spacing: float = 0.0006
+
+    def validate(self) -> None:
+        self.fit.validate()
+        for name, ok in [
+            ("samples", self.samples >= 1), ("clusters", self.clusters >= 1),
+            ("gamma", self.gamma >= 0), ("spacing", self.spacing > 0),
+            ("clearance", self.clearance >= 0),
+            ("collision_tolerance", self.collision_tolerance >= 0),
+            ("min_coverage", 0 <= self.min_coverage <= 1),
+            ("coverage_distance", self.coverage_distance > 0),
+        ]:
+            if not ok:
+                raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
+                                 field=f"PlanConfig.{name}",
+                                 fix="see the PlanConfig docstring")
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """One planned grasp.
+
+    Attributes
+    ----------
+    gripper2object : (4, 4) float
+        Pose of the gripper base link in the object frame.
+    joints : (k,) float
+        Actuated joint values (order of ``gripper.joint_names``).
+    width : float, metres
+    fit_error : float, metres
+        Mean point-to-plane distance of the finest-level kept pairs at the ISF result.
+    kept_fraction : float
+        Fraction of contact samples kept by the finest-level filter.
+    coverage : (F,) float
+        Per finger, fraction of the patch within ``coverage_distance`` of the surface at
+        the grasp.
+    collision_free : bool
+    depth : float, metres
+        Deepest sampled penetration at the grasp.
+    cluster, sample : int
+        Start centre and sample index that produced it.
+    fit : FitResult
+        The ISF run (error history per iteration).
+    """
+
+    gripper2object: Array
+    joints: Array
+    width: float
+    fit_error: float
+    kept_fraction: float
+    coverage: Array
+    collision_free: bool
+    depth: float
+    cluster: int
+    sample: int
+    fit: FitResult = field(repr=False)
+
+    def executable(self, min_coverage: float) -> bool:
+        return self.collision_free and bool(np.all(self.coverage >= min_coverage))
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Everything computed once per object and gripper."""
+
+    data: ObjectData
+    prepared: PreparedObject
+    index: ObjectIndex
+    collider: Collider
+    fingers: FingerSet
+    centres: Array
+    preprocess_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """Ranked grasps plus every sample's record.
+
+    ``grasps`` holds the executable grasps, best first, duplicates merged; ``samples``
+    every sample in the order drawn; ``timing`` seconds (preprocess_s, plan_s).
+    """
+
+    grasps: list[Grasp]
+    samples: list[Grasp]
+    timing: dict[str, float]
+    config: PlanConfig
+    scene: Scene = field(repr=False)
+
+    @property
+    def n_collision_free(self) -> int:
+        return sum(g.collision_free for g in self.samples)
+
+
+class Planner:
+    """Plans grasps of ``gripper`` on objects; settings are stored unchanged and checked
+    when :meth:`plan` runs."""
+
+    def __init__(self, gripper: Gripper, config: PlanConfig | None = None) -> None:
+        self.gripper = gripper
+        self.config = config or PlanConfig()
+
+    def prepare(self, obj: ObjectData) -> Scene:
+        """Downsample, estimate normals, build the lookup and collision structures and
+        the k-means centres (once per object)."""
+        cfg = self.config
+        cfg.validate()
+        t0 = time.perf_counter()
+        g = self.gripper
+        widths = [g.width(g.lower), g.width(g.upper)]
+        check_scale(obj, jaw_min=min(widths), jaw_max=max(widths))  # logs a warning
+        prepared = prepare_object(obj, spacing=cfg.spacing,
+                                  viewpoint=None if cfg.viewpoint is None else
+                                  np.asarray(cfg.viewpoint))
+        reach = max(widths) + 0.01
+        index = index_object(prepared.points, prepared.normals, margin=reach,
+                             band=max(0.003, 2 * cfg.fit.outlier_distance))
+        cloud = (dense_surface_samples(obj.mesh, cfg.collision_spacing, seed=cfg.seed)
+                 if obj.mesh is not None else np.ascontiguousarray(obj.points))
+        collider = Collider(g, index, mesh=obj.mesh, cloud=cloud,
+                            tolerance=cfg.collision_tolerance)
+        fingers = finger_set(g, cfg.fit.levels)
+        centres = kmeans_centres(prepared.points, min(cfg.clusters, len(prepared.points)),
+                                 seed=cfg.seed)
+        return Scene(obj, prepared, index, collider, fingers, centres,
+                     time.perf_counter() - t0)
+
+    def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
+                   sample: int = -1) -> Grasp:
+        """ISF from ``start`` then settle, collision and coverage."""
+        cfg = self.config
+        g = self.gripper
+        fit = isf(scene.index, g, scene.fingers, start, q0, cfg.fit)
+        if not fit.converged or not np.isfinite(fit.error):
+            return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
+                         np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit)
+        stats = fit_statistics(scene.index, g, scene.fingers, fit.gripper2object, fit.joints,
+                               outlier_distance=cfg.fit.outlier_distance,
+                               normal_cos=cfg.fit.normal_cos)
+        st = settle(scene.collider, fit.gripper2object, fit.joints, clearance=cfg.clearance)
+        rep = scene.collider.check(st.gripper2object, st.joints)
+        cov = coverage(scene.index, g, st.gripper2object, st.joints,
+                       distance=cfg.coverage_distance)
+        return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
+                     stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit)
+
+    def plan(self, obj: ObjectData | Scene) -> PlanResult:
+        """Run the guided sampling and rank the grasps."""
+        cfg = self.config
+        cfg.validate()
+        scene = obj if isinstance(obj, Scene) else self.prepare(obj)
+        g = self.gripper
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(cfg.seed)
+        rotations = random_rotations(rng, cfg.samples)
+        sampler = RegretSampler(scene.centres, gamma=cfg.gamma)
+        q0 = np.array(g.initial, dtype=np.float64)
+        centre0 = g.contact_center(q0)
+        fail_error = cfg.fit.outlier_distance * 2.0 ** (cfg.fit.levels - 1)
+        records: list[Grasp] = []
+        for i in range(cfg.samples):
+            k = sampler.choose()
+            start = start_pose(scene.centres[k], rotations[i], centre0)
+            grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
+            err = grasp.fit.error if np.isfinite(grasp.fit.error) else fail_error
+            sampler.update(k, min(err, fail_error), not grasp.collision_free)
+            records.append(grasp)
+        ranked = rank_grasps(records, min_coverage=cfg.min_coverage,
+                             merge_distance=cfg.merge_distance,
+                             merge_angle_deg=cfg.merge_angle_deg)
+        plan_s = time.perf_counter() - t0
+        log.info("planned %d samples in %.3f s: %d collision-free, %d executable after merging",
+                 cfg.samples, plan_s, sum(r.collision_free for r in records), len(ranked))
+        return PlanResult(ranked, records, {"preprocess_s": scene.preprocess_s, "plan_s": plan_s},
+                          cfg, scene)
+
+
+def dense_surface_samples(mesh: object, spacing: float, *, seed: int = 0) -> Array:
+    """About one point per ``spacing**2`` of a mesh surface, for the sampled tests."""
+    import trimesh
+
+    assert isinstance(mesh, trimesh.Trimesh)
+    n = int(min(2_000_000, max(1000, mesh.area / spacing**2)))
+    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return np.ascontiguousarray(pts, dtype=np.float64)
+
+
+def rank_grasps(records: list[Grasp], *, min_coverage: float, merge_distance: float,
+                merge_angle_deg: float) -> list[Grasp]:
+    """Executable grasps by fit error, each dropped if a better one lies within
+    ``merge_distance`` and ``merge_angle_deg``."""
+    good = sorted((r for r in records if r.executable(min_coverage)), key=lambda r: r.fit_error)
+    kept: list[Grasp] = []
+    cos_lim = np.cos(np.radians(merge_angle_deg))
+    for r in good:
+        dup = False
+        for k in kept:
+            if np.linalg.norm(r.gripper2object[:3, 3] - k.gripper2object[:3, 3]) < merge_distance:
+                Rrel = k.gripper2object[:3, :3].T @ r.gripper2object[:3, :3]
+                if (np.trace(Rrel) - 1.0) / 2.0 > cos_lim:
+                    dup = True
+                    break
+        if not dup:
+            kept.append(r)
+    return kept
+
+
+def plan_grasps(gripper: Gripper, obj: ObjectData, config: PlanConfig | None = None,
+                **overrides: object) -> PlanResult:
+    """Convenience: ``Planner(gripper, replace(config, **overrides)).plan(obj)``."""
+    cfg = config or PlanConfig()
+    if overrides:
+        cfg = replace(cfg, **overrides)  # type: ignore[arg-type]
+    return Planner(gripper, cfg).plan(obj)

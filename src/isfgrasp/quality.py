@@ -1,0 +1,151 @@
+"""What makes a fitted pose an executable grasp: settling the fingers onto the surface,
+coverage, fit error.
+
+The least-squares fit of ISF balances finger points in front of and behind the object's
+surface, so a literal fit leaves part of each patch inside the object. :func:`settle`
+turns a fit into a grasp a robot can execute: it moves the actuated joints and translates
+the palm (smallest motion, by least squares on the linearised signed distances) until the
+closest point of every finger link is ``clearance`` away from the surface, i.e. every
+finger just touches and none penetrates. The robot closes from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .collision import Collider, object_signed_distance
+from .frames import transform_points
+
+if TYPE_CHECKING:
+    from .fitting import FingerSet, ObjectIndex
+    from .gripper import Gripper
+
+__all__ = ["SettleResult", "settle", "coverage", "fit_statistics", "FitStatistics"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class SettleResult:
+    """Pose and joints after settling; ``gaps`` (F,) the final closest signed distance of
+    each finger link (metres, negative = penetration); ``moved`` the palm shift (m)."""
+
+    gripper2object: Array
+    joints: Array
+    gaps: Array
+    moved: float
+
+
+def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: float = 0.00025,
+           iterations: int = 10, tolerance: float = 5e-5) -> SettleResult:
+    """Open/close the fingers and shift the palm so every finger link sits ``clearance``
+    off the object (see module docstring).
+
+    The gap of a finger is the least signed distance of the object points (dense surface
+    samples or the cloud) to its link, from the link's distance grid; its gradient is the
+    link's outward normal there. Each round solves, for the joint update ``dq`` and palm
+    shift ``dt`` (along the closing axis for two fingers, free otherwise), the smallest
+    motion with ``gap_f - a_f . (R J_f dq + dt) = clearance`` for every finger ``f``
+    (``a_f`` the link normal at the witness, ``J_f`` the witness' Jacobian), joints
+    clamped to their limits. A finger with no object point within 2 mm of its link moves
+    along its patch normal as if 2 mm away.
+    """
+    g = collider.gripper
+    geo = collider.geometry
+    T = np.array(gripper2object, dtype=np.float64)
+    q = np.array(q, dtype=np.float64)
+    k = len(q)
+    slot = [int(np.flatnonzero(geo.links == f.link_index)[0]) for f in g.fingers]
+    scale = np.ones(k)  # revolute joints (radians) act through a lever of about 2 cm
+    for j in range(k):
+        entries = np.flatnonzero(g.table.actuated == j)
+        if len(entries) and np.any(g.table.types[entries] == 2):
+            scale[j] = 0.02
+    lower, upper = g.table.lower, g.table.upper
+    if len(g.fingers) == 2:
+        basis = (T[:3, :3] @ g.closing_axis(q))[:, None]
+    else:
+        basis = np.eye(3)
+    start_t = T[:3, 3].copy()
+    gaps = np.zeros(len(g.fingers))
+    patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
+                     for f in g.fingers]
+    for _ in range(iterations):
+        vals, args = collider.object_in_links(T, q)
+        poses = g.table.link_poses(q)
+        rows, rhs = [], []
+        for fi, f in enumerate(g.fingers):
+            M = T @ poses[f.link_index]
+            if args[slot[fi]] < 0:
+                gap = 0.002
+                a_world = M[:3, :3] @ patch_normals[fi]
+                witness = f.centroid
+            else:
+                gap = float(vals[slot[fi]])
+                y = collider.cloud[args[slot[fi]]]
+                witness = M[:3, :3].T @ (y - M[:3, 3])
+                a_world = M[:3, :3] @ collider.link_normal(slot[fi], witness)
+            gaps[fi] = gap
+            J = g.table.point_jacobian(f.link_index, q, witness[None, :])[0]
+            rows.append(-np.concatenate([(a_world @ T[:3, :3] @ J) * scale, a_world @ basis]))
+            rhs.append(clearance - gap)
+        b = np.array(rhs)
+        if np.all(np.abs(b) < tolerance):
+            break
+        A = np.array(rows)
+        x = np.linalg.lstsq(A, b, rcond=None)[0]
+        dq = x[:k] * scale
+        q_new = np.clip(q + dq, lower, upper)
+        if not np.allclose(q_new, q + dq):
+            done = A[:, :k] @ ((q_new - q) / scale)
+            x[k:] = np.linalg.lstsq(A[:, k:], b - done, rcond=None)[0]
+        q = q_new
+        T[:3, 3] += basis @ x[k:]
+    return SettleResult(T, q, gaps.copy(), float(np.linalg.norm(T[:3, 3] - start_t)))
+
+
+def coverage(index: ObjectIndex, gripper: Gripper, gripper2object: Array, q: Array, *,
+             distance: float = 0.0015) -> Array:
+    """Per finger, the fraction of its contact samples within ``distance`` of the surface."""
+    out = []
+    for pts, _ in gripper.finger_points(q):
+        world = transform_points(gripper2object, pts)
+        sd = object_signed_distance(index, world)
+        out.append(float(np.mean(np.abs(sd) <= distance)))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class FitStatistics:
+    """Fit error at a pose: mean point-to-plane distance (m) of the pairs kept by the
+    finest-level filter, the kept fraction of contact samples, per finger."""
+
+    error: float
+    kept_fraction: float
+    per_finger_error: tuple[float, ...]
+
+
+def fit_statistics(index: ObjectIndex, gripper: Gripper, fingers: FingerSet,
+                   gripper2object: Array, q: Array, *, outlier_distance: float,
+                   normal_cos: float = 0.0) -> FitStatistics:
+    """Fit error of the pose with the finest-level correspondences (paper's metric)."""
+    from .fitting import correspond
+
+    pairs = correspond(index, gripper, fingers, gripper2object, q, max_distance=outlier_distance,
+                       normal_cos=normal_cos)
+    if len(pairs.rows) == 0:
+        return FitStatistics(float("inf"), 0.0, tuple(float("inf") for _ in gripper.fingers))
+    world = np.empty((len(pairs.rows), 3))
+    poses = gripper.table.link_poses(q)
+    for f in range(len(gripper.fingers)):
+        m = pairs.fingers == f
+        M = gripper2object @ poses[fingers.finger_links[f]]
+        world[m] = transform_points(M, fingers.points[pairs.rows[m]])
+    r = np.abs(np.einsum("ij,ij->i", world - pairs.q, pairs.nq))
+    per = tuple(float(r[pairs.fingers == f].mean()) if np.any(pairs.fingers == f) else
+                float("inf") for f in range(len(gripper.fingers)))
+    return FitStatistics(float(r.mean()), len(pairs.rows) / len(fingers.points), per)
