@@ -36,16 +36,39 @@ def exp_so3(r):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def solve_spd(H, g):  # type: ignore[no-untyped-def]
-    """Solve ``H x = g`` for symmetric positive semi-definite ``H`` with tiny damping."""
+    """Solve ``H x = g`` for small symmetric positive semi-definite ``H`` (Cholesky with a
+    tiny relative damping; rank-deficient directions get a zero component)."""
     n = H.shape[0]
     tr = 0.0
     for i in range(n):
         tr += H[i, i]
-    Hd = H.copy()
-    lam = 1e-12 * (tr / n + 1e-30)
+    lam = 1e-12 * (tr / n) + 1e-300
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = H[j, j] + lam
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if d <= lam * 1e-3:
+            d = lam
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            v = H[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    y = np.empty(n)
     for i in range(n):
-        Hd[i, i] += lam
-    return np.linalg.solve(Hd, g)
+        v = g[i]
+        for k in range(i):
+            v -= L[i, k] * y[k]
+        y[i] = v / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        v = y[i]
+        for k in range(i + 1, n):
+            v -= L[k, i] * x[k]
+        x[i] = v / L[i, i]
+    return x
 
 
 @numba.njit(cache=True)
@@ -163,7 +186,9 @@ def apply_palm(T, x, centre):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def pose_fingers(T, q, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel, pw, npw):  # type: ignore[no-untyped-def]
+def pose_fingers(  # type: ignore[no-untyped-def]
+    T, q, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel, pw, npw
+):
     """World (object-frame) positions/normals of finger rows ``sel`` into ``pw``/``npw``.
 
     ``sel`` holds (row, finger) pairs as a (s, 2) int array.
@@ -183,7 +208,10 @@ def pose_fingers(T, q, origins, axes, types, act, mult, off, cstart, flink, fp, 
 
 
 @numba.njit(cache=True)
-def finger_solve(T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel, pw, npw, qq, nq, w, alpha):  # type: ignore[no-untyped-def]
+def finger_solve(  # type: ignore[no-untyped-def]
+    T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel,
+    pw, npw, qq, nq, w, alpha
+):
     """Finger step: bounded linearised least squares for the joint values.
 
     Rows ``w_i * n_i' R J_i dq = -w_i * (p_i - q_i)'n_i``, ``J_i`` the Jacobian of the
@@ -218,8 +246,15 @@ def finger_solve(T, q, lower, upper, origins, axes, types, act, mult, off, cstar
         L = flink[f]
         J = np.zeros((cnt, 3, k))
         chain_jacobian(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q, pts, J)
-        Jt = np.zeros((cnt, 3, k))
-        chain_jacobian(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q, tip, Jt)
+        turns = False  # only revolute joints turn the finger normals
+        for j in range(cstart[L], cstart[L + 1]):
+            if types[j] == 2 and act[j] >= 0:
+                turns = True
+        Jt = J.copy()
+        if turns:
+            Jt[:] = 0.0
+            chain_jacobian(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q, tip,
+                           Jt)
         row = np.empty(k)
         rown = np.empty(k)
         for c in range(cnt):
@@ -279,7 +314,10 @@ def one_sided_weights(pw, qq, nq, pen_weight, w):  # type: ignore[no-untyped-def
 
 
 @numba.njit(cache=True)
-def ipfo(T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel, qq, nq, alpha, pen_weight, delta_e, max_iter):  # type: ignore[no-untyped-def]
+def ipfo(  # type: ignore[no-untyped-def]
+    T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn, sel,
+    qq, nq, alpha, pen_weight, delta_e, max_iter
+):
     """IPFO (paper Alg. 1) on fixed correspondences: alternate palm and finger steps until
     the RMS error drops by less than ``delta_e`` (metres). A step that raises the error
     is undone. Returns ``(T, q, rms_error, iterations)``."""
@@ -321,7 +359,10 @@ def ipfo(T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink
 
 
 @numba.njit(cache=True)
-def correspond(pw, npw, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, max_dist, normal_cos, owner, keep, target):  # type: ignore[no-untyped-def]
+def correspond(  # type: ignore[no-untyped-def]
+    pw, npw, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, max_dist,
+    normal_cos, owner, keep, target
+):
     """Nearest neighbours with outlier and duplicate rejection.
 
     A pair is dropped when farther than ``max_dist``, when the normals cannot face each
@@ -362,7 +403,12 @@ def correspond(pw, npw, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_
 
 
 @numba.njit(cache=True)
-def isf(T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn, rows_finger, level_rows, level_start, obj_p, obj_n, g_origin, g_cell, g_shape, g_start, g_index, n_levels, I0, eps0, alpha, pen_weight, delta_e, outlier0, normal_cos, ipfo_max, min_pairs, hist):  # type: ignore[no-untyped-def]
+def isf(  # type: ignore[no-untyped-def]
+    T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn,
+    rows_finger, level_rows, level_start, obj_p, obj_n, g_origin, g_cell, g_shape, g_start,
+    g_index, n_levels, I0, eps0, alpha, pen_weight, delta_e, outlier0, normal_cos, ipfo_max,
+    min_pairs, hist
+):
     """ISF (paper Alg. 2) with the multi-resolution pyramid.
 
     Level ``l`` (coarsest first) uses the finger rows ``level_rows[level_start[l]:

@@ -118,7 +118,9 @@ def _motion(axis: Array, jtype: int, value: float) -> Array:
 
 
 @numba.njit(cache=True)
-def chain_pose(origins, axes, types, actuated, multiplier, offset, start, end, q):  # type: ignore[no-untyped-def]
+def chain_pose(  # type: ignore[no-untyped-def]
+    origins, axes, types, actuated, multiplier, offset, start, end, q
+):
     """Pose link2base of the chain ``start:end`` at joint values ``q``."""
     T = np.eye(4)
     for j in range(start, end):
@@ -130,7 +132,9 @@ def chain_pose(origins, axes, types, actuated, multiplier, offset, start, end, q
 
 
 @numba.njit(cache=True)
-def chain_jacobian(origins, axes, types, actuated, multiplier, offset, start, end, q, pts, out):  # type: ignore[no-untyped-def]
+def chain_jacobian(  # type: ignore[no-untyped-def]
+    origins, axes, types, actuated, multiplier, offset, start, end, q, pts, out
+):
     """Accumulate into ``out`` (n, 3, k) the Jacobian of link points ``pts`` (n, 3)."""
     T = np.eye(4)
     link_pose = chain_pose(origins, axes, types, actuated, multiplier, offset, start, end, q)

@@ -96,7 +96,9 @@ def build_candidate_grid(
 
 
 @numba.njit(cache=True, inline="always")
-def nearest_one(origin, cell, shape, start, index, samples, x, y, z):  # type: ignore[no-untyped-def]
+def nearest_one(  # type: ignore[no-untyped-def]
+    origin, cell, shape, start, index, samples, x, y, z
+):
     """Index of and squared distance to the nearest sample of point (x, y, z)."""
     i = int(np.floor((x - origin[0]) / cell))
     j = int(np.floor((y - origin[1]) / cell))
@@ -120,7 +122,9 @@ def nearest_one(origin, cell, shape, start, index, samples, x, y, z):  # type: i
 
 
 @numba.njit(cache=True)
-def grid_query(origin, cell, shape, start, index, samples, pts, out_idx, out_dist):  # type: ignore[no-untyped-def]
+def grid_query(  # type: ignore[no-untyped-def]
+    origin, cell, shape, start, index, samples, pts, out_idx, out_dist
+):
     for n in range(pts.shape[0]):
         b, d = nearest_one(origin, cell, shape, start, index, samples, pts[n, 0], pts[n, 1],
                            pts[n, 2])

@@ -136,7 +136,9 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
 
 
 @numba.njit(cache=True)
-def _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, x, y, z):  # type: ignore[no-untyped-def]
+def _signed_distance(  # type: ignore[no-untyped-def]
+    g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, x, y, z
+):
     """(signed distance, distance to the nearest sample, nearest sample) of one point.
 
     Each object sample stands for a disc ("surfel") of radius ``rho`` in its tangent
@@ -155,7 +157,10 @@ def _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, 
 
 
 @numba.njit(cache=True)
-def link_samples_sd(T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, out_sd, out_d, out_nn):  # type: ignore[no-untyped-def]
+def link_samples_sd(  # type: ignore[no-untyped-def]
+    T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin,
+    g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, out_sd, out_d, out_nn
+):
     """Signed distance to the object of every link sample at pose ``T``, joints ``q``,
     with the distance to the nearest object sample and its index."""
     W = np.empty((links.shape[0], 4, 4))
@@ -192,7 +197,10 @@ def _trilinear(sdf, base, nx, ny, nz, u, v, w):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def points_in_links(T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin, sdf_pitch, sdf_shape, pts, out_min, out_arg):  # type: ignore[no-untyped-def]
+def points_in_links(  # type: ignore[no-untyped-def]
+    T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin,
+    sdf_pitch, sdf_shape, pts, out_min, out_arg
+):
     """Per link, the least signed distance to that link (negative = inside) of object
     points ``pts`` (object frame), by trilinear interpolation in the link's grid, and the
     point attaining it; +inf / -1 if no point lies within the grid."""
@@ -274,7 +282,9 @@ def object_signed_distance(index: ObjectIndex, points: Array) -> Array:
 
 
 @numba.njit(cache=True)
-def _sd_many(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, p, out):  # type: ignore[no-untyped-def]
+def _sd_many(  # type: ignore[no-untyped-def]
+    g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, p, out
+):
     for s in range(p.shape[0]):
         out[s] = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
                                   rho, p[s, 0], p[s, 1], p[s, 2])[0]
@@ -377,6 +387,8 @@ class Collider:
             hits = self.fcl_links(gripper2object, q)
             if hits:
                 return CollisionReport(True, depth, hits[0])
+            if depth > self.tolerance:  # a piece of the object wholly inside a link
+                return CollisionReport(True, depth, geo.names[i_worst])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at
             # the link sample nearest the object surface tells which.
             sd, d, _ = self.link_sample_distances(gripper2object, q)

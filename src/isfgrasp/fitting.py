@@ -31,12 +31,12 @@ own axes and mimic multipliers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _fitting_kernels as K
+from . import _fitting_kernels as _kernels
 from ._nn import CandidateGrid, build_candidate_grid
 from .errors import InputError
 
@@ -60,6 +60,7 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+K: Any = _kernels  # numba dispatchers: untyped for mypy
 
 
 @dataclass(frozen=True)
@@ -179,31 +180,60 @@ class FingerSet:
 
 
 def _voxel_subset(points: Array, voxel: float) -> NDArray[np.int64]:
+    """One point per occupied voxel: the one nearest the voxel's centre."""
     keys = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return np.sort(first)
+    centre = (keys + 0.5) * voxel
+    d2 = np.einsum("ij,ij->i", points - centre, points - centre)
+    order = np.lexsort((d2, keys[:, 2], keys[:, 1], keys[:, 0]))
+    k = keys[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(k[1:] != k[:-1], axis=1)
+    return np.sort(order[first])
 
 
-def finger_set(gripper: Gripper, levels: int = 4) -> FingerSet:
-    """Pack the gripper's contact samples; level ``l`` keeps about ``n / 2**l`` per finger
-    (voxel subsampling with voxel edge ``spacing * 2**(l / 2)``)."""
-    pts, nrm, owner, lv_rows = [], [], [], [[] for _ in range(levels)]
+def _subset_of_size(points: Array, target: int) -> NDArray[np.int64]:
+    """Voxel subset with about ``target`` points (bisection on the voxel edge)."""
+    if target >= len(points):
+        return np.arange(len(points))
+    lo, hi = 1e-6, float(np.ptp(points, axis=0).max()) + 1e-6
+    best = _voxel_subset(points, hi)
+    for _ in range(30):
+        mid = np.sqrt(lo * hi)
+        sub = _voxel_subset(points, mid)
+        if len(sub) > target:
+            lo = mid
+        else:
+            hi = mid
+            best = sub
+        if abs(len(sub) - target) <= max(1, target // 20):
+            return sub
+    return best
+
+
+def finger_set(gripper: Gripper, levels: int = 4, *, spacing: float | None = None) -> FingerSet:
+    """Pack the gripper's contact samples for the kernels.
+
+    Level 0 keeps the patch samples, thinned to one per ``spacing`` voxel when given
+    (finger samples much denser than the object's are claimed by the same object sample
+    and dropped as duplicates anyway); level ``l`` keeps about ``n0 / 2**l`` of them per
+    finger, spread evenly (voxel subsampling).
+    """
+    pts: list[Array] = []
+    nrm: list[Array] = []
+    owner: list[NDArray[np.int64]] = []
+    lv_rows: list[list[NDArray[np.int64]]] = [[] for _ in range(levels)]
     offset = 0
     for f, finger in enumerate(gripper.fingers):
         p = np.asarray(finger.points, dtype=np.float64)
+        n = np.asarray(finger.normals, dtype=np.float64)
+        if spacing is not None and len(p) > 8:
+            keep = _voxel_subset(p, spacing)
+            p, n = p[keep], n[keep]
         pts.append(p)
-        nrm.append(np.asarray(finger.normals, dtype=np.float64))
+        nrm.append(n)
         owner.append(np.full(len(p), f, dtype=np.int64))
-        if len(p) > 1:
-            from scipy.spatial import cKDTree
-
-            d, _ = cKDTree(p).query(p, k=2)
-            spacing = float(np.median(d[:, 1]))
-        else:
-            spacing = 1.0
         for level in range(levels):
-            sub = np.arange(len(p)) if level == 0 else _voxel_subset(
-                p, spacing * 2.0 ** (level / 2.0))
+            sub = _subset_of_size(p, max(4, int(round(len(p) / 2**level))))
             lv_rows[level].append(sub + offset)
         offset += len(p)
     rows = [np.concatenate(r) for r in lv_rows]
@@ -270,7 +300,7 @@ class FitResult:
     history: Array = field(repr=False)
 
 
-def _kin(gripper: Gripper) -> tuple[Array, ...]:
+def _kin(gripper: Gripper) -> tuple[NDArray[Any], ...]:
     t = gripper.table
     return (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset, t.chain_start)
 

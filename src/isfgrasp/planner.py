@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from .collision import Collider
 from .errors import InputError
-from .fitting import FitConfig, FitResult, FingerSet, ObjectIndex, finger_set, index_object, isf
+from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import coverage, fit_statistics, settle
@@ -69,6 +69,8 @@ class PlanConfig:
         Camera position for orienting the normals of a point cloud.
     collision_spacing : float, metres
         Spacing of the dense mesh-surface samples tested against the link grids.
+    finger_spacing : float or None, metres
+        Finest spacing of the finger samples used by ISF (None: as loaded).
     """
 
     samples: int = 60
@@ -85,6 +87,7 @@ class PlanConfig:
     merge_angle_deg: float = 10.0
     viewpoint: tuple[float, float, float] | None = None
     collision_spacing: float = 0.0006
+    finger_spacing: float | None = 0.0012
 
     def validate(self) -> None:
         self.fit.validate()
@@ -204,7 +207,7 @@ class Planner:
                  if obj.mesh is not None else np.ascontiguousarray(obj.points))
         collider = Collider(g, index, mesh=obj.mesh, cloud=cloud,
                             tolerance=cfg.collision_tolerance)
-        fingers = finger_set(g, cfg.fit.levels)
+        fingers = finger_set(g, cfg.fit.levels, spacing=cfg.finger_spacing)
         centres = kmeans_centres(prepared.points, min(cfg.clusters, len(prepared.points)),
                                  seed=cfg.seed)
         return Scene(obj, prepared, index, collider, fingers, centres,
@@ -224,6 +227,16 @@ class Planner:
                                normal_cos=cfg.fit.normal_cos)
         st = settle(scene.collider, fit.gripper2object, fit.joints, clearance=cfg.clearance)
         rep = scene.collider.check(st.gripper2object, st.joints)
+        # The sampled gaps can miss an edge grazing the surface between samples; when only
+        # fingers touch (exact test), settle again a little farther out.
+        finger_links = {f.link for f in g.fingers}
+        clearance = cfg.clearance
+        for _ in range(3):
+            if not rep.collision or rep.link not in finger_links or rep.depth > 0.002:
+                break
+            clearance += 0.15e-3
+            st = settle(scene.collider, st.gripper2object, st.joints, clearance=clearance)
+            rep = scene.collider.check(st.gripper2object, st.joints)
         cov = coverage(scene.index, g, st.gripper2object, st.joints,
                        distance=cfg.coverage_distance)
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,

@@ -1,0 +1,167 @@
+"""Command line: ``isfgrasp plan | demo | grippers | simulate``.
+
+Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
+input, 1 unexpected failure) and prints one clear line per error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from .errors import InputError, IsfgraspError
+
+if TYPE_CHECKING:
+    from .gripper import Gripper
+
+DEMO_OBJECT = "phillips_screwdriver.ply"
+DEMO_SCALE = 0.596316
+DEMO_GRIPPER = "groove-r10"
+
+
+def resolve_gripper(spec: str) -> tuple[Gripper, str | None]:
+    """A ``*.gripper.toml`` path or a built-in name -> (gripper, built-in name or None)."""
+    from .builtin import builtin_gripper_path, builtin_names
+    from .gripper import load_gripper
+
+    p = Path(spec)
+    if p.suffix == ".toml" or p.exists():
+        return load_gripper(p), None
+    if spec in builtin_names():
+        return load_gripper(builtin_gripper_path(spec)), spec
+    raise InputError(f"no gripper file '{spec}' and no built-in gripper of that name",
+                     field="--gripper",
+                     fix=f"give a *.gripper.toml path or one of: {', '.join(builtin_names())}")
+
+
+def demo_object_path() -> Path:
+    return Path(str(resources.files("isfgrasp") / "data" / "objects" / DEMO_OBJECT))
+
+
+def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
+              units: str | None, samples: int, clusters: int, seed: int, output: Path,
+              image: Path | None, include_colliding: bool, viewpoint: list[float] | None,
+              top: int) -> int:
+    from .io import grasps_document, write_grasps
+    from .objects import load_object
+    from .planner import PlanConfig, Planner
+
+    t0 = time.perf_counter()
+    gripper, builtin = resolve_gripper(gripper_spec)
+    obj = load_object(object_path, scale=scale, units=units)  # type: ignore[arg-type]
+    config = PlanConfig(samples=samples, clusters=clusters, seed=seed,
+                        viewpoint=None if viewpoint is None else
+                        (viewpoint[0], viewpoint[1], viewpoint[2]))
+    planner = Planner(gripper, config)
+    scene = planner.prepare(obj)
+    result = planner.plan(scene)
+    if image is not None:
+        from .render import render_grasps
+
+        render_grasps(image, result, gripper, top=top,
+                      title=f"{object_path.name} - {gripper.name}")
+    doc = grasps_document(result, gripper, object_path=str(object_path.resolve()),
+                          scale=obj.scale, builtin=builtin, include_colliding=include_colliding,
+                          total_s=time.perf_counter() - t0)
+    write_grasps(output, doc)
+    s = doc["summary"]
+    t = doc["timing"]
+    print(f"{object_path.name}: {s['samples']} samples, {s['collision_free']} collision-free, "
+          f"{s['executable']} grasps written to {output}"
+          + (f" (picture: {image})" if image is not None else ""))
+    per = t["per_collision_free_grasp_s"]
+    print(f"time: preprocess {t['preprocess_s'] * 1e3:.0f} ms, plan {t['plan_s'] * 1e3:.0f} ms"
+          + (f", {per * 1e3:.1f} ms per collision-free grasp" if per else ""))
+    if doc["grasps"]:
+        b = doc["grasps"][0]
+        cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
+        print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
+              f"coverage {cov}")
+    else:
+        print("no collision-free grasp found: try more --samples, another --seed, or check "
+              "the object's units")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="isfgrasp", description=__doc__.splitlines()[0])
+    ap.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def plan_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--samples", type=int, default=60, help="ISF samples Ks (default 60)")
+        p.add_argument("--clusters", type=int, default=6, help="k-means centres K (default 6)")
+        p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        p.add_argument("--top", type=int, default=3, help="grasps drawn in the picture")
+        p.add_argument("--include-colliding", action="store_true",
+                       help="also list colliding / non-executable samples, after the others")
+
+    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud)")
+    p.add_argument("object", type=Path, help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud")
+    p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scale", type=float, help="factor from file units to metres")
+    g.add_argument("--units", choices=["m", "cm", "mm"], help="units of the file")
+    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="camera position (file frame, metres) to orient cloud normals")
+    p.add_argument("-o", "--output", type=Path, default=Path("grasps.json"))
+    p.add_argument("--image", type=Path, help="also write a PNG of the best grasps")
+    plan_options(p)
+
+    d = sub.add_parser("demo", help="plan on the built-in object with a built-in gripper")
+    d.add_argument("--gripper", default=DEMO_GRIPPER, help=f"default {DEMO_GRIPPER}")
+    d.add_argument("-o", "--output", type=Path, default=Path("grasps.json"))
+    d.add_argument("--image", type=Path, default=Path("grasps.png"))
+    plan_options(d)
+
+    sub.add_parser("grippers", help="list the built-in grippers")
+
+    s = sub.add_parser("simulate", help="lift-and-shake test of planned grasps (MuJoCo)")
+    s.add_argument("grasps", type=Path, help="grasps file written by 'isfgrasp plan'")
+    s.add_argument("--object", type=Path, help="default: the path in the grasps file")
+    s.add_argument("--scale", type=float, help="default: the scale in the grasps file")
+    s.add_argument("--gripper", help="default: the gripper in the grasps file")
+    s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
+    s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "grippers":
+            from .builtin import builtin_names
+
+            for name in builtin_names():
+                print(name)
+            return 0
+        if args.command == "simulate":
+            from .sim.cli import simulate_command
+
+            return simulate_command(args)
+        if args.command == "demo":
+            return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
+                             samples=args.samples, clusters=args.clusters, seed=args.seed,
+                             output=args.output, image=args.image,
+                             include_colliding=args.include_colliding, viewpoint=None,
+                             top=args.top)
+        return _run_plan(args.object, args.gripper, scale=args.scale, units=args.units,
+                         samples=args.samples, clusters=args.clusters, seed=args.seed,
+                         output=args.output, image=args.image,
+                         include_colliding=args.include_colliding, viewpoint=args.viewpoint,
+                         top=args.top)
+    except IsfgraspError as e:
+        print(f"isfgrasp: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

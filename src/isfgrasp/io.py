@@ -1,0 +1,138 @@
+"""The grasps file (``isfgrasp.grasps/1``, see ``spec/grasp-output.md``): writing and
+reading.
+
+Poses are row-major 4x4 matrices of the gripper base in the object frame (the object file's
+coordinates after scaling), plus position and quaternion in ``(x, y, z, w)`` order.
+Files are written atomically: a temporary file in the same folder is renamed into place,
+so an interrupted run never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import GraspFileError
+from .frames import quaternion_xyzw_from_matrix
+
+if TYPE_CHECKING:
+    from .gripper import Gripper
+    from .planner import Grasp, PlanResult
+
+__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text"]
+
+FORMAT = "isfgrasp.grasps/1"
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper) -> dict[str, Any]:
+    T = grasp.gripper2object
+    return {
+        "rank": rank,
+        "pose": [[float(x) for x in row] for row in T],
+        "position": [float(x) for x in T[:3, 3]],
+        "quaternion_xyzw": [float(x) for x in quaternion_xyzw_from_matrix(T)],
+        "joints": {n: float(v) for n, v in zip(gripper.joint_names, grasp.joints, strict=True)},
+        "width": float(grasp.width),
+        "fit_error_mm": float(grasp.fit_error * 1e3),
+        "coverage": {f.link: float(c) for f, c in zip(gripper.fingers, grasp.coverage,
+                                                      strict=True)},
+        "collision_free": bool(grasp.collision_free),
+        "cluster": int(grasp.cluster),
+        "sample": int(grasp.sample),
+        "kept_fraction": float(grasp.kept_fraction),
+        "penetration_mm": float(grasp.depth * 1e3),
+        "isf_iterations": int(grasp.fit.iterations),
+    }
+
+
+def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | None,
+                    scale: float, builtin: str | None = None, include_colliding: bool = False,
+                    total_s: float | None = None) -> dict[str, Any]:
+    """The grasps file as a dict (see module docstring)."""
+    cfg = result.config
+    grasps = list(result.grasps)
+    if include_colliding:
+        chosen = {id(g) for g in grasps}
+        rest = [g for g in result.samples if id(g) not in chosen and np.isfinite(g.fit_error)]
+        rest.sort(key=lambda g: (not g.collision_free, g.fit_error))
+        grasps += rest
+    n_free = result.n_collision_free
+    plan_s = result.timing["plan_s"]
+    return {
+        "format": FORMAT,
+        "object": {"path": object_path, "scale": float(scale),
+                   "frame": "object file coordinates after scale"},
+        "gripper": {"name": gripper.name,
+                    "path": None if gripper.path is None else str(Path(gripper.path).resolve()),
+                    "builtin": builtin},
+        "config": {"samples": cfg.samples, "clusters": cfg.clusters, "alpha": cfg.fit.alpha,
+                   "seed": cfg.seed, "outlier_distance_m": cfg.fit.outlier_distance,
+                   "gamma": cfg.gamma, "levels": cfg.fit.levels,
+                   "max_iterations": cfg.fit.max_iterations, "tolerance": cfg.fit.tolerance,
+                   "delta_e": cfg.fit.delta_e, "penetration_weight": cfg.fit.penetration_weight,
+                   "spacing_m": cfg.spacing, "clearance_m": cfg.clearance,
+                   "min_coverage": cfg.min_coverage,
+                   "coverage_distance_m": cfg.coverage_distance},
+        "timing": {"preprocess_s": result.timing["preprocess_s"], "plan_s": plan_s,
+                   "total_s": total_s if total_s is not None else
+                   result.timing["preprocess_s"] + plan_s,
+                   "per_collision_free_grasp_s": plan_s / n_free if n_free else None},
+        "summary": {"samples": len(result.samples), "collision_free": n_free,
+                    "executable": len(result.grasps)},
+        "grasps": [_grasp_entry(i + 1, g, gripper) for i, g in enumerate(grasps)],
+    }
+
+
+def write_grasps(path: str | os.PathLike[str], document: dict[str, Any]) -> Path:
+    """Write a grasps document as JSON, atomically."""
+    return atomic_write_text(path, json.dumps(document, indent=1) + "\n")
+
+
+def read_grasps(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and check a grasps file; raises :class:`GraspFileError` naming what is wrong."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GraspFileError("file not found", path=p, fix="give the grasps file that "
+                             "'isfgrasp plan -o' wrote") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise GraspFileError(f"cannot read JSON ({e})", path=p,
+                             fix="give a grasps file written by 'isfgrasp plan'") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise GraspFileError(f"format is {got!r}, expected {FORMAT!r}", path=p, field="format",
+                             fix="give a grasps file written by 'isfgrasp plan'")
+    for key in ("object", "gripper", "grasps"):
+        if key not in doc:
+            raise GraspFileError("missing", path=p, field=key,
+                                 fix="give a complete file written by 'isfgrasp plan'")
+    for i, g in enumerate(doc["grasps"]):
+        pose = np.asarray(g.get("pose"), dtype=np.float64) if "pose" in g else None
+        if pose is None or pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise GraspFileError("pose must be a finite 4x4 matrix", path=p,
+                                 field=f"grasps[{i}].pose", fix="re-run 'isfgrasp plan'")
+        if not isinstance(g.get("joints"), dict):
+            raise GraspFileError("joints must be an object of joint name -> value", path=p,
+                                 field=f"grasps[{i}].joints", fix="re-run 'isfgrasp plan'")
+    return doc
