@@ -338,19 +338,33 @@ class Collider:
                         nn)
         return sd, d, nn
 
-    def object_in_links(self, gripper2object: Array,
-                        q: Array) -> tuple[Array, NDArray[np.int64]]:
+    def object_in_links(self, gripper2object: Array, q: Array, *,
+                        points: Array | None = None) -> tuple[Array, NDArray[np.int64]]:
         """Per link (order of ``geometry.names``), the least signed distance of the object
-        points to that link (negative: inside; +inf when none is within 2 mm of it) and
-        the index of the point attaining it (-1 if none)."""
+        points (``points``, default all of ``cloud``) to that link (negative: inside; +inf
+        when none is within 2 mm of it) and the index of the point attaining it (-1 if
+        none)."""
         geo = self.geometry
         out = np.empty(len(geo.links))
         arg = np.empty(len(geo.links), dtype=np.int64)
+        pts = self.cloud if points is None else points
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
                         np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.sdf,
-                        geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, self.cloud,
+                        geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, pts,
                         out, arg)
         return out, arg
+
+    def points_near(self, gripper2object: Array, q: Array, margin: float = 0.005) -> Array:
+        """The object points within reach of the posed gripper's links (plus ``margin``)."""
+        poses = self.gripper.table.link_poses(q)
+        keep = np.zeros(len(self.cloud), dtype=bool)
+        for name, L in zip(self.geometry.names, self.geometry.links, strict=True):
+            M = np.asarray(gripper2object) @ poses[L]
+            b = self.gripper.link_meshes[name].bounds
+            c = M[:3, :3] @ b.mean(axis=0) + M[:3, 3]
+            r = 0.5 * float(np.linalg.norm(b[1] - b[0])) + margin
+            keep |= np.einsum("ij,ij->i", self.cloud - c, self.cloud - c) <= r * r
+        return np.ascontiguousarray(self.cloud[keep])
 
     def link_normal(self, i: int, point_link: Array) -> Array:
         """Outward unit normal (link frame) of link ``i`` (order of ``geometry.names``)

@@ -74,8 +74,9 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     gaps = np.zeros(len(g.fingers))
     patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
                      for f in g.fingers]
+    near = collider.points_near(T, q, margin=0.01)
     for _ in range(iterations):
-        vals, args = collider.object_in_links(T, q)
+        vals, args = collider.object_in_links(T, q, points=near)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
         for fi, f in enumerate(g.fingers):
@@ -86,7 +87,7 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
                 witness = f.centroid
             else:
                 gap = float(vals[slot[fi]])
-                y = collider.cloud[args[slot[fi]]]
+                y = near[args[slot[fi]]]
                 witness = M[:3, :3].T @ (y - M[:3, 3])
                 a_world = M[:3, :3] @ collider.link_normal(slot[fi], witness)
             gaps[fi] = gap
