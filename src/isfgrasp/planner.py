@@ -24,7 +24,7 @@ from .errors import InputError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
-from .quality import coverage, fit_statistics, settle
+from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
 from .sampling import RegretSampler, kmeans_centres, start_pose
 
 if TYPE_CHECKING:
@@ -130,6 +130,8 @@ class Grasp:
         Start centre and sample index that produced it.
     fit : FitResult
         The ISF run (error history per iteration).
+    opposition : float
+        ``|sum of the fingers' mean contact normals| / F``: 0 opposed, 1 all alike.
     """
 
     gripper2object: Array
@@ -143,9 +145,13 @@ class Grasp:
     cluster: int
     sample: int
     fit: FitResult = field(repr=False)
+    opposition: float = 0.0
 
-    def executable(self, min_coverage: float) -> bool:
-        return self.collision_free and bool(np.all(self.coverage >= min_coverage))
+    def executable(self, min_coverage: float, max_opposition: float = 0.7071) -> bool:
+        """Collision-free, every finger covering ``min_coverage`` of its patch, and contact
+        normals that oppose (for two fingers: more than 90 degrees apart)."""
+        return (self.collision_free and bool(np.all(self.coverage >= min_coverage))
+                and self.opposition <= max_opposition)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,6 +162,7 @@ class Scene:
     prepared: PreparedObject
     index: ObjectIndex
     collider: Collider
+    surface: SurfaceDistance
     fingers: FingerSet
     centres: Array
     preprocess_s: float
@@ -210,8 +217,8 @@ class Planner:
         fingers = finger_set(g, cfg.fit.levels, spacing=cfg.finger_spacing)
         centres = kmeans_centres(prepared.points, min(cfg.clusters, len(prepared.points)),
                                  seed=cfg.seed)
-        return Scene(obj, prepared, index, collider, fingers, centres,
-                     time.perf_counter() - t0)
+        return Scene(obj, prepared, index, collider, SurfaceDistance(collider.cloud), fingers,
+                     centres, time.perf_counter() - t0)
 
     def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
                    sample: int = -1) -> Grasp:
@@ -221,7 +228,7 @@ class Planner:
         fit = isf(scene.index, g, scene.fingers, start, q0, cfg.fit)
         if not fit.converged or not np.isfinite(fit.error):
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
-                         np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit)
+                         np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0)
         stats = fit_statistics(scene.index, g, scene.fingers, fit.gripper2object, fit.joints,
                                outlier_distance=cfg.fit.outlier_distance,
                                normal_cos=cfg.fit.normal_cos)
@@ -237,10 +244,11 @@ class Planner:
             clearance += 0.15e-3
             st = settle(scene.collider, st.gripper2object, st.joints, clearance=clearance)
             rep = scene.collider.check(st.gripper2object, st.joints)
-        cov = coverage(scene.index, g, st.gripper2object, st.joints,
-                       distance=cfg.coverage_distance)
+        cov, opp = contact_summary(scene.surface, g, st.gripper2object, st.joints,
+                                   distance=cfg.coverage_distance)
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
-                     stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit)
+                     stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
+                     opp)
 
     def plan(self, obj: ObjectData | Scene) -> PlanResult:
         """Run the guided sampling and rank the grasps."""

@@ -17,14 +17,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .collision import Collider, object_signed_distance
+from .collision import Collider
 from .frames import transform_points
 
 if TYPE_CHECKING:
     from .fitting import FingerSet, ObjectIndex
     from .gripper import Gripper
 
-__all__ = ["SettleResult", "settle", "coverage", "fit_statistics", "FitStatistics"]
+__all__ = ["SettleResult", "settle", "coverage", "contact_summary", "SurfaceDistance",
+           "fit_statistics",
+           "FitStatistics"]
 
 Array = NDArray[np.float64]
 
@@ -41,7 +43,7 @@ class SettleResult:
 
 
 def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: float = 0.00025,
-           iterations: int = 10, tolerance: float = 5e-5) -> SettleResult:
+           iterations: int = 10, tolerance: float = 5e-5, max_step: float = 0.002) -> SettleResult:
     """Open/close the fingers and shift the palm so every finger link sits ``clearance``
     off the object (see module docstring).
 
@@ -51,8 +53,9 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     shift ``dt`` (along the closing axis for two fingers, free otherwise), the smallest
     motion with ``gap_f - a_f . (R J_f dq + dt) = clearance`` for every finger ``f``
     (``a_f`` the link normal at the witness, ``J_f`` the witness' Jacobian), joints
-    clamped to their limits. A finger with no object point within 2 mm of its link moves
-    along its patch normal as if 2 mm away.
+    clamped to their limits, each component of the step at most ``max_step`` (metres, or
+    radians times the 2 cm lever). A finger with no object point within 2 mm of its link
+    moves along its patch normal as if 2 mm away.
     """
     g = collider.gripper
     geo = collider.geometry
@@ -99,6 +102,9 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
             break
         A = np.array(rows)
         x = np.linalg.lstsq(A, b, rcond=None)[0]
+        step = float(np.abs(x).max())
+        if step > max_step:  # the linear model holds only near the witness points
+            x *= max_step / step
         dq = x[:k] * scale
         q_new = np.clip(q + dq, lower, upper)
         if not np.allclose(q_new, q + dq):
@@ -109,15 +115,49 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     return SettleResult(T, q, gaps.copy(), float(np.linalg.norm(T[:3, 3] - start_t)))
 
 
-def coverage(index: ObjectIndex, gripper: Gripper, gripper2object: Array, q: Array, *,
+def coverage(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array, q: Array, *,
              distance: float = 0.0015) -> Array:
     """Per finger, the fraction of its contact samples within ``distance`` of the surface."""
-    out = []
-    for pts, _ in gripper.finger_points(q):
+    return contact_summary(surface, gripper, gripper2object, q, distance=distance)[0]
+
+
+class SurfaceDistance:
+    """Unsigned distance to an object's surface, from dense surface points (mesh samples or
+    the cloud). Never below the true distance to the sampled surface, so coverage measured
+    with it errs on the safe side."""
+
+    def __init__(self, points: Array) -> None:
+        from pykdtree.kdtree import KDTree
+
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self._tree = KDTree(self.points)
+
+    def __call__(self, points: Array) -> Array:
+        d, _ = self._tree.query(np.ascontiguousarray(points, dtype=np.float64))
+        return np.asarray(d, dtype=np.float64)
+
+
+def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array,
+                    q: Array, *, distance: float = 0.0015) -> tuple[Array, float]:
+    """Coverage per finger and the opposition of the contacts.
+
+    Coverage is the fraction of a finger's contact samples within ``distance`` of the
+    surface. Opposition is ``|sum_f n_f| / F`` for the mean unit normals ``n_f`` of each
+    finger's samples within ``distance``: 0 for perfectly opposed contacts, 1 when all push
+    the same way (two fingers: ``cos`` of half the angle between their normals).
+    """
+    cov, normals = [], []
+    for pts, nrm in gripper.finger_points(q):
         world = transform_points(gripper2object, pts)
-        sd = object_signed_distance(index, world)
-        out.append(float(np.mean(np.abs(sd) <= distance)))
-    return np.array(out)
+        on = surface(world) <= distance
+        cov.append(float(np.mean(on)))
+        if on.any():
+            n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
+            normals.append(n / (np.linalg.norm(n) + 1e-300))
+        else:
+            normals.append(np.zeros(3))
+    opposition = float(np.linalg.norm(np.sum(normals, axis=0)) / max(1, len(normals)))
+    return np.array(cov), opposition
 
 
 @dataclass(frozen=True)

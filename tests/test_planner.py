@@ -1,0 +1,165 @@
+"""The whole planner on parts and grippers it has never seen, checked independently.
+
+The independent check uses only trimesh on the meshes (exact signed distances and
+containment), not the planner's own lookup structures.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from isfgrasp.builtin import builtin_gripper_path
+from isfgrasp.frames import is_rotation, transform_points
+from isfgrasp.gripper import Gripper, load_gripper
+from isfgrasp.objects import load_object, object_from_mesh
+from isfgrasp.planner import Grasp, PlanConfig, Planner
+
+from conftest import shared_dir
+
+
+def independent_check(gripper: Gripper, mesh: trimesh.Trimesh, grasp: Grasp) -> dict[str, float]:
+    """Exact measures of a grasp: deepest penetration (m) either way, per-finger coverage,
+    opposition of the contact normals."""
+    T, q = grasp.gripper2object, grasp.joints
+    assert is_rotation(T[:3, :3])
+    assert np.all(q >= gripper.lower - 1e-12) and np.all(q <= gripper.upper + 1e-12)
+    pq = trimesh.proximity.ProximityQuery(mesh)
+    obj_pts, _ = trimesh.sample.sample_surface(mesh, 20000, seed=5)
+    depth = 0.0
+    for name, link_mesh in gripper.posed_meshes(T, q).items():
+        pts, _ = trimesh.sample.sample_surface(link_mesh, 4000, seed=6)
+        depth = max(depth, float(pq.signed_distance(pts).max()))  # trimesh: >0 inside
+        near = obj_pts[np.all((obj_pts > link_mesh.bounds[0] - 1e-3)
+                              & (obj_pts < link_mesh.bounds[1] + 1e-3), axis=1)]
+        if len(near) and link_mesh.is_watertight:
+            inside = near[link_mesh.contains(near)]
+            if len(inside):
+                d = trimesh.proximity.ProximityQuery(link_mesh).signed_distance(inside)
+                depth = max(depth, float(d.max()))
+        del name
+    cov, normals = [], []
+    for pts, nrm in gripper.finger_points(q):
+        w = transform_points(T, pts)
+        sd = pq.signed_distance(w)
+        on = np.abs(sd) <= 0.0015
+        cov.append(float(on.mean()))
+        n = (nrm @ T[:3, :3].T)[on].mean(axis=0) if on.any() else np.zeros(3)
+        normals.append(n / (np.linalg.norm(n) + 1e-12))
+    normals_a = np.array(normals)
+    opposition = float(np.linalg.norm(normals_a.sum(axis=0)) / len(normals_a))
+    return {"depth": depth, "min_coverage": min(cov), "opposition": opposition}
+
+
+def remounted_groove(tmp_path: Path) -> Path:
+    """groove-r10 under a new root link rotated 90 degrees about x and shifted: the grasp
+    frame no longer has +z as approach, as in URDFs written in other conventions."""
+    src = builtin_gripper_path("groove-r10", cache_dir=tmp_path / "cache")
+    folder = src.parent
+    urdf = next(folder.glob("*.urdf"))
+    text = urdf.read_text()
+    text = text.replace(
+        "</robot>",
+        '<link name="mount"/><joint name="mount_fixed" type="fixed"><parent link="mount"/>'
+        '<child link="palm"/><origin xyz="0.01 0.02 0.05" rpy="1.5707963 0 0.3"/></joint>'
+        "</robot>")
+    out = folder / "remounted.urdf"
+    out.write_text(text)
+    toml = folder / "remounted.gripper.toml"
+    body = src.read_text().replace(f'urdf = "{urdf.name}"', 'urdf = "remounted.urdf"')
+    body = "\n".join(line for line in body.splitlines()
+                     if not line.startswith(("base_link", "approach")))
+    toml.write_text(body + "\n")
+    return toml
+
+
+PARTS = {
+    "capsule": lambda: trimesh.creation.capsule(height=0.03, radius=0.009, count=[24, 24]),
+    "rounded_box": lambda: trimesh.creation.box((0.02, 0.03, 0.045)),
+    "ellipsoid": lambda: trimesh.creation.icosphere(3, 1.0).apply_scale((0.011, 0.014, 0.02)),
+}
+
+
+@pytest.mark.parametrize(("gripper_name", "part"), [
+    ("groove-r10", "capsule"), ("flat", "rounded_box"), ("flat", "ellipsoid"),
+    ("vblock", "capsule"), ("remounted", "capsule"),
+])
+def test_top_grasps_hold_up_under_an_independent_check(tmp_path: Path, gripper_name: str,
+                                                       part: str) -> None:
+    path = (remounted_groove(tmp_path) if gripper_name == "remounted"
+            else builtin_gripper_path(gripper_name, cache_dir=tmp_path / "cache"))
+    gripper = load_gripper(path)
+    mesh = PARTS[part]()
+    result = Planner(gripper, PlanConfig(samples=40, seed=1)).plan(object_from_mesh(mesh))
+    assert result.grasps, "no executable grasp found"
+    for grasp in result.grasps[:3]:
+        c = independent_check(gripper, mesh, grasp)
+        assert c["depth"] <= 0.001, c
+        assert c["min_coverage"] >= 0.15, c
+        assert c["opposition"] <= 0.7072, c  # contact normals oppose (> 90 degrees apart)
+        assert grasp.fit_error <= 0.0015
+
+
+def test_ranking_is_by_fit_error_and_duplicates_are_merged() -> None:
+    gripper = load_gripper(builtin_gripper_path("groove-r10"))
+    mesh = trimesh.creation.cylinder(radius=0.01, height=0.06, sections=64)
+    cfg = PlanConfig(samples=30, seed=0)
+    result = Planner(gripper, cfg).plan(object_from_mesh(mesh))
+    errs = [g.fit_error for g in result.grasps]
+    assert errs == sorted(errs)
+    for i, a in enumerate(result.grasps):
+        for b in result.grasps[i + 1:]:
+            close = np.linalg.norm(a.gripper2object[:3, 3] - b.gripper2object[:3, 3])
+            ang = np.degrees(np.arccos(np.clip(
+                (np.trace(a.gripper2object[:3, :3].T @ b.gripper2object[:3, :3]) - 1) / 2,
+                -1, 1)))
+            assert close >= cfg.merge_distance or ang >= cfg.merge_angle_deg
+    # a cylinder of the groove's radius: the best grasp fits it almost exactly
+    assert result.grasps[0].fit_error < 2e-4
+    assert result.grasps[0].coverage.min() > 0.9
+
+
+def test_same_seed_same_plan_and_other_seed_differs() -> None:
+    gripper = load_gripper(builtin_gripper_path("flat"))
+    obj = object_from_mesh(PARTS["capsule"]())
+    a = Planner(gripper, PlanConfig(samples=12, seed=3)).plan(obj)
+    b = Planner(gripper, PlanConfig(samples=12, seed=3)).plan(obj)
+    c = Planner(gripper, PlanConfig(samples=12, seed=4)).plan(obj)
+    pa = np.array([s.gripper2object for s in a.samples])
+    assert np.array_equal(pa, np.array([s.gripper2object for s in b.samples]))
+    assert not np.allclose(pa, np.array([s.gripper2object for s in c.samples]))
+
+
+def test_point_cloud_part_plans_and_grasps_are_on_the_surface() -> None:
+    gripper = load_gripper(builtin_gripper_path("groove-r10"))
+    mesh = trimesh.creation.cylinder(radius=0.01, height=0.05, sections=64)
+    rng = np.random.default_rng(0)
+    pts, fi = trimesh.sample.sample_surface(mesh, 6000, seed=2)
+    pts = pts + rng.normal(0.0, 0.0002, pts.shape)  # 0.2 mm sensor noise
+    from isfgrasp.objects import object_from_points
+
+    result = Planner(gripper, PlanConfig(samples=30, seed=0)).plan(object_from_points(pts))
+    assert result.grasps
+    c = independent_check(gripper, mesh, result.grasps[0])
+    assert c["depth"] <= 0.001 and c["min_coverage"] >= 0.15
+
+
+@pytest.mark.parametrize("name", ["bunny", "phillips_screwdriver"])
+def test_benchmark_objects_have_a_collision_free_grasp_under_1_5_mm(name: str) -> None:
+    shared = shared_dir()
+    if shared is None:
+        pytest.skip("shared/ not available")
+    spec = {o["name"]: o for o in
+            json.loads((shared / "objects" / "objects.json").read_text())["objects"]}[name]
+    obj = load_object(shared / "objects" / spec["file"], scale=spec["scale"])
+    gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
+    result = Planner(gripper, PlanConfig()).plan(obj)
+    assert result.grasps
+    best = result.grasps[0]
+    assert best.collision_free and best.fit_error <= 0.0015
+    c = independent_check(gripper, obj.mesh, best)
+    assert c["depth"] <= 0.001 and c["min_coverage"] >= 0.15
