@@ -13,13 +13,12 @@ import numpy as np
 import pytest
 import trimesh
 
+from conftest import shared_dir
 from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.frames import is_rotation, transform_points
 from isfgrasp.gripper import Gripper, load_gripper
 from isfgrasp.objects import load_object, object_from_mesh
 from isfgrasp.planner import Grasp, PlanConfig, Planner
-
-from conftest import shared_dir
 
 
 def independent_check(gripper: Gripper, mesh: trimesh.Trimesh, grasp: Grasp) -> dict[str, float]:
