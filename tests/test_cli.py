@@ -1,0 +1,103 @@
+"""The command line end to end, with real files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from isfgrasp.cli import main
+from isfgrasp.frames import matrix_from_quaternion_xyzw
+from isfgrasp.io import read_grasps
+
+
+@pytest.fixture
+def part(tmp_path: Path) -> Path:
+    """A capsule 18 mm thick, saved in millimetres."""
+    mesh = trimesh.creation.capsule(height=30.0, radius=9.0, count=[24, 24])
+    path = tmp_path / "capsule_mm.stl"
+    mesh.export(path)
+    return path
+
+
+def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    out, png = tmp_path / "g.json", tmp_path / "g.png"
+    code = main(["plan", str(part), "--gripper", "groove-r10", "--units", "mm",
+                 "--samples", "20", "-o", str(out), "--image", str(png)])
+    assert code == 0
+    doc = read_grasps(out)
+    assert doc["format"] == "isfgrasp.grasps/1"
+    assert doc["object"]["scale"] == 0.001
+    assert doc["gripper"]["builtin"] == "groove-r10"
+    assert doc["grasps"], capsys.readouterr().out
+    g = doc["grasps"][0]
+    for key in ("rank", "pose", "position", "quaternion_xyzw", "joints", "width",
+                "fit_error_mm", "coverage", "collision_free", "cluster", "sample"):
+        assert key in g
+    pose = np.array(g["pose"])
+    # the quaternion and position say the same as the matrix
+    assert np.allclose(matrix_from_quaternion_xyzw(g["quaternion_xyzw"]), pose[:3, :3], atol=1e-9)
+    assert np.allclose(g["position"], pose[:3, 3])
+    assert g["quaternion_xyzw"][3] >= 0
+    assert set(g["joints"]) == {"finger_joint"}
+    assert abs(g["width"] - 2 * g["joints"]["finger_joint"]) < 1e-6
+    # metres in the file: the capsule is 18 mm thick, so the jaw is about that wide
+    assert 0.012 < g["width"] < 0.026
+    assert all(a["fit_error_mm"] <= b["fit_error_mm"]
+               for a, b in zip(doc["grasps"], doc["grasps"][1:], strict=False))
+    assert png.stat().st_size > 10_000
+    assert "grasps written" in capsys.readouterr().out
+
+
+def test_demo_runs_on_built_in_defaults(tmp_path: Path) -> None:
+    out, png = tmp_path / "d.json", tmp_path / "d.png"
+    assert main(["demo", "-o", str(out), "--image", str(png), "--samples", "12"]) == 0
+    assert read_grasps(out)["grasps"] and png.exists()
+
+
+def test_grippers_lists_built_ins(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["grippers"]) == 0
+    assert "groove-r10" in capsys.readouterr().out.split()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["plan", "missing.stl", "--gripper", "flat"], "missing.stl"),
+    (["plan", "{part}", "--gripper", "no-such-gripper"], "--gripper"),
+    (["plan", "{part}", "--gripper", "{tmp}/absent.gripper.toml"], "absent.gripper.toml"),
+    (["plan", "{nan}", "--gripper", "flat"], "NaN"),
+    (["plan", "{empty}", "--gripper", "flat"], "empty"),
+])
+def test_bad_input_exits_2_with_a_clear_message_and_no_output(
+        tmp_path: Path, part: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+        message: str) -> None:
+    nan = tmp_path / "nan.xyz"
+    nan.write_text("0 0 0\n0.01 0 0\nnan 0 0\n0 0.01 0\n")
+    empty = tmp_path / "empty.xyz"
+    empty.write_text("")
+    out = tmp_path / "never.json"
+    argv = [a.format(part=part, tmp=tmp_path, nan=nan, empty=empty) for a in args]
+    assert main([*argv, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and message.lower() in err.lower(), err
+    assert not out.exists()
+
+
+def test_wrong_units_get_a_warning(tmp_path: Path, part: Path,
+                                   caplog: pytest.LogCaptureFixture) -> None:
+    out = tmp_path / "g.json"
+    with caplog.at_level("WARNING"):
+        main(["plan", str(part), "--gripper", "flat", "--samples", "1", "-o", str(out)])
+    assert "mm" in caplog.text and "units" in caplog.text
+
+
+def test_read_grasps_rejects_other_formats(tmp_path: Path) -> None:
+    p = tmp_path / "x.json"
+    p.write_text(json.dumps({"format": "something/2"}))
+    from isfgrasp.errors import GraspFileError
+
+    with pytest.raises(GraspFileError, match="format"):
+        read_grasps(p)
