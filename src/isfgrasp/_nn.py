@@ -8,18 +8,21 @@ Exactness: for a cell whose centre ``c`` lies within ``band`` of the surface, th
 holds every sample within ``d_c + sqrt(3) h`` of ``c`` (``d_c`` the distance from ``c``
 to its nearest sample, ``h`` the cell size). By the triangle inequality this contains
 the true nearest neighbour of every query inside the cell, so queries near the surface
-are exact. Cells farther out store only the sample nearest their centre; queries there
-(only far from the surface, where correspondences are coarse anyway) are approximate, off
-by at most ``sqrt(3) h`` in distance. Queries outside the grid are clamped to it.
+are exact. Cells farther out store one sample of the nearest occupied cell (by a
+distance transform of the occupancy); queries there (only far from the surface, where
+correspondences are coarse anyway) are approximate, off by a few cell sizes at most.
+Queries outside the grid are clamped to it.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 Array = NDArray[np.float64]
@@ -75,8 +78,21 @@ def build_candidate_grid(
     shape = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
     axes = [lo[i] + (np.arange(shape[i]) + 0.5) * cell for i in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    d_c, nearest = tree.query(centres)
-    near = np.flatnonzero(d_c <= band + cell)
+    d_c, nearest = tree.query(centres, distance_upper_bound=band + cell)
+    near = np.flatnonzero(np.isfinite(d_c))
+    far = np.flatnonzero(~np.isfinite(d_c))
+    if len(far):
+        # far cells: a sample of the nearest occupied cell (distance transform), approximate
+        ijk = np.clip(np.floor((samples - lo) / cell).astype(np.int64), 0, shape - 1)
+        occupied = np.zeros(tuple(shape), dtype=bool)
+        occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        owner = np.full(tuple(shape), -1, dtype=np.int64)
+        owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(samples))
+        _, idx = distance_transform_edt(~occupied, return_indices=True)
+        nearest_cell_owner = owner[idx[0], idx[1], idx[2]].reshape(-1)
+        nearest = np.asarray(nearest, dtype=np.int64).copy()
+        nearest[far] = nearest_cell_owner[far]
+        d_c = np.asarray(d_c).copy()
     radius = d_c[near] + np.sqrt(3.0) * cell
     counts = np.ones(len(centres), dtype=np.int64)
     lists = tree.query_ball_point(centres[near], radius, return_sorted=False)
@@ -85,9 +101,10 @@ def build_candidate_grid(
     start = np.zeros(len(centres) + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.empty(start[-1], dtype=np.int64)
-    index[start[:-1]] = nearest  # far cells: one candidate
+    index[start[:-1]] = nearest[: len(centres)]  # far cells: one candidate
     if len(near):
-        flat = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                           count=int(lens.sum()))
         pos = np.repeat(start[near], lens) + (
             np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
         )

@@ -21,7 +21,13 @@ sample are trusted for depths.
 
 from __future__ import annotations
 
+import hashlib
+import logging
+import os
+import tempfile
+import weakref
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import fcl
@@ -37,6 +43,8 @@ from ._nn import nearest_one
 if TYPE_CHECKING:
     from .fitting import ObjectIndex
     from .gripper import Gripper
+
+log = logging.getLogger(__name__)
 
 __all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance"]
 
@@ -93,18 +101,52 @@ def _sdf_grid(mesh: trimesh.Trimesh, pitch: float, margin: float,
     return (d * sign).astype(np.float64), lo, pitch, shape
 
 
-_GEOMETRY_CACHE: dict[int, LinkGeometry] = {}
+_GEOMETRY_CACHE: weakref.WeakKeyDictionary[Gripper, LinkGeometry] = weakref.WeakKeyDictionary()
 
 NEAR = 0.003
 """Within this distance of the nearest object sample, signed distances are point-to-plane
 and reliable; beyond it they are point-to-point with the sign of the nearest normal."""
 
 
+def _cache_dir() -> Path:
+    root = os.environ.get("ISFGRASP_CACHE")
+    return (Path(root).expanduser() if root else Path.home() / ".cache" / "isfgrasp") / "links"
+
+
+def _link_data(mesh: trimesh.Trimesh, sample_spacing: float,
+               sdf_pitch: float) -> dict[str, Array]:
+    """Surface samples and distance grid of one link mesh, cached on disk by content."""
+    h = hashlib.sha1()
+    h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    h.update(np.array([sample_spacing, sdf_pitch, 1.0]).tobytes())  # 1.0: format version
+    path = _cache_dir() / f"{h.hexdigest()}.npz"
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, KeyError):
+        pass
+    n = int(max(50, mesh.area / sample_spacing**2))
+    p, fi = trimesh.sample.sample_surface(mesh, n, seed=3)
+    g, lo, pitch, shape = _sdf_grid(mesh, sdf_pitch, margin=0.002)
+    data = {"samples": np.asarray(p, np.float64), "normals": mesh.face_normals[fi],
+            "sdf": g, "origin": lo, "pitch": np.array(pitch), "shape": shape}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **data)
+        os.replace(tmp, path)
+    except OSError:  # a read-only home is no reason to fail
+        log.debug("cannot write link cache %s", path)
+    return data
+
+
 def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
                   sdf_pitch: float = 0.0004) -> LinkGeometry:
-    """Collision data for ``gripper`` (memoised per gripper object)."""
-    key = id(gripper)
-    cached = _GEOMETRY_CACHE.get(key)
+    """Collision data for ``gripper`` (memoised per gripper object, grids cached on disk
+    under ``$ISFGRASP_CACHE/links`` or ``~/.cache/isfgrasp/links``)."""
+    cached = _GEOMETRY_CACHE.get(gripper)
     if cached is not None:
         return cached
     names = tuple(n for n in gripper.table.link_names if n in gripper.link_meshes)
@@ -114,24 +156,22 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
     for i, name in enumerate(names):
         mesh = gripper.link_meshes[name]
         bvh.append(_bvh(mesh))
-        n = int(max(50, mesh.area / sample_spacing**2))
-        p, fi = trimesh.sample.sample_surface(mesh, n, seed=3)
-        samples.append(p)
-        normals.append(mesh.face_normals[fi])
-        owner.append(np.full(len(p), i, dtype=np.int64))
-        g, lo, h, s = _sdf_grid(mesh, sdf_pitch, margin=0.002)
-        sdf.append(g)
-        start.append(start[-1] + len(g))
-        origin.append(lo)
-        pitch.append(h)
-        shape.append(s)
+        d = _link_data(mesh, sample_spacing, sdf_pitch)
+        samples.append(d["samples"])
+        normals.append(d["normals"])
+        owner.append(np.full(len(d["samples"]), i, dtype=np.int64))
+        sdf.append(d["sdf"])
+        start.append(start[-1] + len(d["sdf"]))
+        origin.append(d["origin"])
+        pitch.append(float(d["pitch"]))
+        shape.append(d["shape"])
     geo = LinkGeometry(
         links, names, tuple(bvh), np.ascontiguousarray(np.concatenate(samples)),
         np.ascontiguousarray(np.concatenate(normals)), np.concatenate(owner),
         np.concatenate(sdf), np.array(start, dtype=np.int64), np.array(origin),
         np.array(pitch), np.array(shape, dtype=np.int64),
     )
-    _GEOMETRY_CACHE[key] = geo
+    _GEOMETRY_CACHE[gripper] = geo
     return geo
 
 

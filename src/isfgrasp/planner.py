@@ -207,7 +207,7 @@ class Planner:
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))
-        reach = max(widths) + 0.01
+        reach = 0.5 * max(widths) + 0.005
         index = index_object(prepared.points, prepared.normals, margin=reach,
                              band=max(0.003, 2 * cfg.fit.outlier_distance))
         cloud = (dense_surface_samples(obj.mesh, cfg.collision_spacing, seed=cfg.seed)
