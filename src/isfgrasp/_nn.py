@@ -63,14 +63,14 @@ def build_candidate_grid(
     band : float, metres
         Queries closer than this to the nearest sample are exact.
     cell : float, optional
-        Cell edge; default twice the median sample spacing, enlarged if the grid would
-        exceed ``max_cells``.
+        Cell edge; default 1.4 times the median sample spacing (short candidate lists),
+        enlarged if the grid would exceed ``max_cells``.
     """
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     tree = cKDTree(samples)
     if cell is None:
         d, _ = tree.query(samples, k=2)
-        cell = 2.0 * float(np.median(d[:, 1]))
+        cell = 1.4 * float(np.median(d[:, 1]))
     lo = samples.min(axis=0) - margin
     hi = samples.max(axis=0) + margin
     extent = hi - lo

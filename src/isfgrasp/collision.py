@@ -297,6 +297,20 @@ def sdf_gradient(sdf, base, origin, h, shape, p):  # type: ignore[no-untyped-def
     return g
 
 
+@numba.njit(cache=True)
+def _in_spheres(pts, centres, radii):  # type: ignore[no-untyped-def]
+    out = np.zeros(pts.shape[0], dtype=np.bool_)
+    for s in range(pts.shape[0]):
+        for c in range(centres.shape[0]):
+            dx = pts[s, 0] - centres[c, 0]
+            dy = pts[s, 1] - centres[c, 1]
+            dz = pts[s, 2] - centres[c, 2]
+            if dx * dx + dy * dy + dz * dz <= radii[c] * radii[c]:
+                out[s] = True
+                break
+    return out
+
+
 @dataclass(frozen=True)
 class CollisionReport:
     """Result of a collision check.
@@ -361,19 +375,28 @@ class Collider:
         t = gripper.table
         self._kin = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
                      t.chain_start)
-
-    def link_sample_distances(self, gripper2object: Array,
-                              q: Array) -> tuple[Array, Array, NDArray[np.int64]]:
-        """Per link sample: signed distance to the object, distance to the nearest object
-        sample (the signed value is trusted below ``NEAR``), and that sample's index."""
         geo = self.geometry
-        sd = np.empty(len(geo.samples))
-        d = np.empty(len(geo.samples))
-        nn = np.empty(len(geo.samples), dtype=np.int64)
+        self._guard = np.concatenate([
+            np.flatnonzero(geo.sample_link == i)[
+                np.linspace(0, np.count_nonzero(geo.sample_link == i) - 1, 256).astype(np.int64)]
+            for i in range(len(geo.links))])
+
+    def link_sample_distances(self, gripper2object: Array, q: Array, *,
+                              guard: bool = False) -> tuple[Array, Array, NDArray[np.int64]]:
+        """Per link sample (or per guard sample, a spread subset of 256 per link): signed
+        distance to the object, distance to the nearest object sample (the signed value is
+        trusted below ``NEAR``), and that sample's index."""
+        geo = self.geometry
+        samples = geo.samples[self._guard] if guard else geo.samples
+        owner = geo.sample_link[self._guard] if guard else geo.sample_link
+        sd = np.empty(len(samples))
+        d = np.empty(len(samples))
+        nn = np.empty(len(samples), dtype=np.int64)
         g = self.index.grid
         link_samples_sd(np.ascontiguousarray(gripper2object, np.float64),
-                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.samples,
-                        geo.sample_link, g.origin, g.cell, g.shape, g.start, g.index,
+                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links,
+                        np.ascontiguousarray(samples), np.ascontiguousarray(owner),
+                        g.origin, g.cell, g.shape, g.start, g.index,
                         self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
                         nn)
         return sd, d, nn
@@ -397,13 +420,13 @@ class Collider:
     def points_near(self, gripper2object: Array, q: Array, margin: float = 0.005) -> Array:
         """The object points within reach of the posed gripper's links (plus ``margin``)."""
         poses = self.gripper.table.link_poses(q)
-        keep = np.zeros(len(self.cloud), dtype=bool)
+        centres, radii = [], []
         for name, L in zip(self.geometry.names, self.geometry.links, strict=True):
             M = np.asarray(gripper2object) @ poses[L]
             b = self.gripper.link_meshes[name].bounds
-            c = M[:3, :3] @ b.mean(axis=0) + M[:3, 3]
-            r = 0.5 * float(np.linalg.norm(b[1] - b[0])) + margin
-            keep |= np.einsum("ij,ij->i", self.cloud - c, self.cloud - c) <= r * r
+            centres.append(M[:3, :3] @ b.mean(axis=0) + M[:3, 3])
+            radii.append(0.5 * float(np.linalg.norm(b[1] - b[0])) + margin)
+        keep = _in_spheres(self.cloud, np.array(centres), np.array(radii))
         return np.ascontiguousarray(self.cloud[keep])
 
     def link_normal(self, i: int, point_link: Array) -> Array:
@@ -445,9 +468,10 @@ class Collider:
                 return CollisionReport(True, depth, geo.names[i_worst])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at
             # the link sample nearest the object surface tells which.
-            sd, d, _ = self.link_sample_distances(gripper2object, q)
+            sd, d, _ = self.link_sample_distances(gripper2object, q, guard=True)
+            owner = geo.sample_link[self._guard]
             for i in range(len(geo.links)):
-                idx = np.flatnonzero(geo.sample_link == i)
+                idx = np.flatnonzero(owner == i)
                 j = idx[int(np.argmin(d[idx]))]
                 if sd[j] < 0.0:
                     return CollisionReport(True, max(depth, -float(sd[j])), geo.names[i])

@@ -209,7 +209,7 @@ class Planner:
                                   np.asarray(cfg.viewpoint))
         reach = 0.5 * max(widths) + 0.005
         index = index_object(prepared.points, prepared.normals, margin=reach,
-                             band=max(0.003, 2 * cfg.fit.outlier_distance))
+                             band=max(0.003, 1.5 * cfg.fit.outlier_distance))
         cloud = (dense_surface_samples(obj.mesh, cfg.collision_spacing, seed=cfg.seed)
                  if obj.mesh is not None else np.ascontiguousarray(obj.points))
         collider = Collider(g, index, mesh=obj.mesh, cloud=cloud,

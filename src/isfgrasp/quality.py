@@ -43,7 +43,7 @@ class SettleResult:
 
 
 def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: float = 0.00025,
-           iterations: int = 10, tolerance: float = 5e-5, max_step: float = 0.002) -> SettleResult:
+           iterations: int = 10, tolerance: float = 1e-4, max_step: float = 0.002) -> SettleResult:
     """Open/close the fingers and shift the palm so every finger link sits ``clearance``
     off the object (see module docstring).
 
@@ -78,7 +78,8 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
                      for f in g.fingers]
     near = collider.points_near(T, q, margin=0.01)
-    for _ in range(iterations):
+    best_worst = np.inf
+    for it in range(iterations):
         vals, args = collider.object_in_links(T, q, points=near)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
@@ -98,8 +99,12 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
             rows.append(-np.concatenate([(a_world @ T[:3, :3] @ J) * scale, a_world @ basis]))
             rhs.append(clearance - gap)
         b = np.array(rhs)
-        if np.all(np.abs(b) < tolerance):
+        worst = float(np.abs(b).max())
+        if worst < tolerance:
             break
+        if it >= 3 and worst > 0.8 * best_worst:  # not converging: leave it to the checks
+            break
+        best_worst = min(best_worst, worst)
         A = np.array(rows)
         x = np.linalg.lstsq(A, b, rcond=None)[0]
         step = float(np.abs(x).max())
@@ -127,14 +132,20 @@ class SurfaceDistance:
     with it errs on the safe side."""
 
     def __init__(self, points: Array) -> None:
-        from pykdtree.kdtree import KDTree
+        from scipy.spatial import cKDTree
 
         self.points = np.ascontiguousarray(points, dtype=np.float64)
-        self._tree = KDTree(self.points)
+        self._tree = cKDTree(self.points)
 
-    def __call__(self, points: Array) -> Array:
-        d, _ = self._tree.query(np.ascontiguousarray(points, dtype=np.float64))
+    def __call__(self, points: Array, upper: float = np.inf) -> Array:
+        """Distances of ``points`` (n, 3); those beyond ``upper`` come back as inf."""
+        d, _ = self._tree.query(np.ascontiguousarray(points, dtype=np.float64), workers=1,
+                                distance_upper_bound=upper)
         return np.asarray(d, dtype=np.float64)
+
+    def within(self, centre: Array, radius: float) -> NDArray[np.int64]:
+        """Indices of the points within ``radius`` of ``centre``."""
+        return np.asarray(self._tree.query_ball_point(centre, radius), dtype=np.int64)
 
 
 def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array,
@@ -149,7 +160,7 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
     cov, normals = [], []
     for pts, nrm in gripper.finger_points(q):
         world = transform_points(gripper2object, pts)
-        on = surface(world) <= distance
+        on = surface(world, upper=distance * 1.0001) <= distance
         cov.append(float(np.mean(on)))
         if on.any():
             n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
