@@ -49,7 +49,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -60,7 +60,6 @@ from .errors import InputError
 from .fitting import FitResult
 from .frames import exp_so3
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, rank_grasps
-from .quality import contact_summary, fit_statistics, settle
 
 if TYPE_CHECKING:
     import trimesh
@@ -330,29 +329,13 @@ def _cloud_candidate(pts: Array, nrm: Array, i: int, tol: float) -> tuple[Array,
 
 def _evaluate(scene: Scene, gripper: Gripper, cfg: PlanConfig, placed: Placement,
               sample: int) -> Grasp:
-    """Settle, collision (with the exact-test touch-up), coverage, opposition and fit
-    error of a placed gripper: the steps of :meth:`Planner.run_sample` after its ISF run, kept in
-    step with it by hand until the planner exposes them (fit error: module docstring)."""
-    g = gripper
-    st = settle(scene.collider, placed.gripper2object, placed.joints, clearance=cfg.clearance)
-    rep = scene.collider.check(st.gripper2object, st.joints)
-    finger_links = {f.link for f in g.fingers}
-    clearance = cfg.clearance
-    for _ in range(3):  # as run_sample: only fingers graze (exact test): settle a bit out
-        if not rep.collision or rep.link not in finger_links or rep.depth > 0.002:
-            break
-        clearance += 0.15e-3
-        st = settle(scene.collider, st.gripper2object, st.joints, clearance=clearance)
-        rep = scene.collider.check(st.gripper2object, st.joints)
-    cov, opp = contact_summary(scene.surface, g, st.gripper2object, st.joints,
-                               distance=cfg.coverage_distance)
-    stats = fit_statistics(scene.index, g, scene.fingers, st.gripper2object, st.joints,
-                           outlier_distance=cfg.fit.outlier_distance,
-                           normal_cos=cfg.fit.normal_cos)
-    fit = FitResult(placed.gripper2object, placed.joints, stats.error, True, 0,
+    """The planner's own evaluation of a placed gripper (settle, collision, coverage,
+    opposition), with the fit error at the settled grasp (module docstring)."""
+    fit = FitResult(placed.gripper2object, placed.joints, float("nan"), True, 0,
                     np.zeros((0, 4)))
-    return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
-                 stats.kept_fraction, cov, not rep.collision, rep.depth, -1, sample, fit, opp)
+    grasp = Planner(gripper, cfg).evaluate(scene, placed.gripper2object, placed.joints, fit=fit,
+                                           cluster=-1, sample=sample, error_at_grasp=True)
+    return replace(grasp, fit=replace(fit, error=grasp.fit_error))
 
 
 def plan_antipodal(gripper: Gripper, obj: ObjectData | Scene,

@@ -222,17 +222,23 @@ class Planner:
 
     def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
                    sample: int = -1) -> Grasp:
-        """ISF from ``start`` then settle, collision and coverage."""
-        cfg = self.config
+        """ISF from ``start`` then :meth:`evaluate`."""
         g = self.gripper
-        fit = isf(scene.index, g, scene.fingers, start, q0, cfg.fit)
+        fit = isf(scene.index, g, scene.fingers, start, q0, self.config.fit)
         if not fit.converged or not np.isfinite(fit.error):
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
                          np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0)
-        stats = fit_statistics(scene.index, g, scene.fingers, fit.gripper2object, fit.joints,
-                               outlier_distance=cfg.fit.outlier_distance,
-                               normal_cos=cfg.fit.normal_cos)
-        st = settle(scene.collider, fit.gripper2object, fit.joints, clearance=cfg.clearance)
+        return self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit, cluster=cluster,
+                             sample=sample)
+
+    def evaluate(self, scene: Scene, gripper2object: Array, q: Array, *, fit: FitResult,
+                 cluster: int = -1, sample: int = -1, error_at_grasp: bool = False) -> Grasp:
+        """Turn a proposed pose into a grasp: settle, collision (exact-test touch-up),
+        coverage, opposition, and the fit error at the proposed pose (or, with
+        ``error_at_grasp``, at the settled grasp)."""
+        cfg = self.config
+        g = self.gripper
+        st = settle(scene.collider, gripper2object, q, clearance=cfg.clearance)
         rep = scene.collider.check(st.gripper2object, st.joints)
         # The sampled gaps can miss an edge grazing the surface between samples; when only
         # fingers touch (exact test), settle again a little farther out.
@@ -246,6 +252,10 @@ class Planner:
             rep = scene.collider.check(st.gripper2object, st.joints)
         cov, opp = contact_summary(scene.surface, g, st.gripper2object, st.joints,
                                    distance=cfg.coverage_distance)
+        T_err, q_err = (st.gripper2object, st.joints) if error_at_grasp else (gripper2object, q)
+        stats = fit_statistics(scene.index, g, scene.fingers, T_err, q_err,
+                               outlier_distance=cfg.fit.outlier_distance,
+                               normal_cos=cfg.fit.normal_cos)
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
                      stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
                      opp)
