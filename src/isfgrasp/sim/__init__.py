@@ -1,0 +1,50 @@
+"""Physics check of planned grasps: a MuJoCo lift-and-shake test with force margin.
+
+Needs the ``sim`` extra (``pip install 'isfgrasp[sim]'``: ``mujoco`` and ``coacd``); a
+missing package raises :class:`~isfgrasp.errors.MissingExtraError` when a simulation is
+run, not on import. Modules:
+
+- :mod:`~isfgrasp.sim.decomposition`: convex decomposition with the groove-fill check, cached.
+- :mod:`~isfgrasp.sim.mjcf`: the MuJoCo model of a gripper and an object.
+- :mod:`~isfgrasp.sim.lift`: one lift-and-shake test and the force-margin bisection.
+- :mod:`~isfgrasp.sim.simulate`: every grasp of a grasps file.
+- :mod:`~isfgrasp.sim.report`: the ``isfgrasp.simreport/1`` JSON report.
+
+Example::
+
+    from isfgrasp.sim import simulate_grasps, write_sim_report
+    report = simulate_grasps("grasps.json", top=5)
+    write_sim_report(report, "report.json")
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "simulate_grasps": "simulate", "resolve_gripper": "simulate",
+    "run_lift_test": "lift", "lift_test": "lift", "setup_grasp": "lift", "run_trial": "lift",
+    "force_margin": "lift", "settle_on_table": "lift", "LiftResult": "lift",
+    "TrialResult": "lift", "GraspSetup": "lift",
+    "SimConfig": "config",
+    "SimReport": "report", "GraspSimResult": "report", "write_sim_report": "report",
+    "report_dict": "report",
+    "SimModel": "mjcf", "build_model": "mjcf",
+    "ConvexDecomposition": "decomposition", "decompose": "decomposition", "convex_fill": "decomposition",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'isfgrasp.sim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

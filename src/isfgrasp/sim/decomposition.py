@@ -1,0 +1,504 @@
+"""Convex decomposition of concave meshes for simulation, checked and cached on disk.
+
+MuJoCo collides every mesh geom as its convex hull, so a concave fingertip (a groove) or a
+concave object would lose its shape. :func:`decompose` splits a mesh into convex parts
+and checks the result: the *fill* is the largest height, in metres, by which a part's
+surface sticks out beyond the original surface (measured along the original surface's
+outward normal) inside a region of interest -- the finger's contact patch, or the object
+near the planned contacts. Candidates, coarse to fine: the plain convex hull, then CoACD
+at decreasing concavity thresholds, each also with its offending parts cut to the back
+of the original face planes they stick out over (see :func:`_refine`), which removes the
+fill over a concave region that is one hollow (a groove, a V, an inner corner); the
+first whose fill is at most ``max_fill`` wins.
+
+CoACD's output is cached per mesh (hash of its vertices and triangles) and threshold, and
+the final result per mesh and settings, under :func:`cache_dir` as ``.npz`` files, so a
+gripper or an object is decomposed once per machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+from pykdtree.kdtree import KDTree
+
+from ._deps import require_coacd
+
+__all__ = [
+    "ConvexDecomposition",
+    "decompose",
+    "coacd_parts",
+    "convex_fill",
+    "cache_dir",
+    "DEFAULT_THRESHOLDS",
+]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: CoACD concavity thresholds tried in order after the plain hull (coarse to fine). On the
+#: R10 groove finger, 0.05 leaves 0.77 mm of fill, 0.03 and 0.025 leave 0.27 mm, 0.02
+#: leaves 0.07 mm with 9 parts; 0.01 gives 219 parts and takes minutes.
+DEFAULT_THRESHOLDS: tuple[float, ...] = (0.05, 0.02)
+
+_FORMAT_VERSION = 1  # bump when the decomposition or the cache layout changes
+
+
+@dataclass(frozen=True, eq=False)
+class ConvexDecomposition:
+    """Convex parts of a mesh, in the mesh's own frame.
+
+    Attributes
+    ----------
+    parts : tuple of ((n, 3) float, (m, 3) int)
+        Vertices (metres) and triangles of each convex part.
+    method : str
+        ``"hull"`` (the mesh's convex hull was close enough) or ``"coacd"``.
+    threshold : float or None
+        CoACD concavity threshold used, ``None`` for the plain hull.
+    fill_m : float
+        Largest height (metres) of a part's surface above the original surface inside the
+        checked region; ``0`` means no part sticks out.
+    passed : bool
+        Whether ``fill_m <= max_fill`` (otherwise the finest candidate was kept).
+    """
+
+    parts: tuple[tuple[Array, IntArray], ...]
+    method: str
+    threshold: float | None
+    fill_m: float
+    passed: bool
+
+
+def cache_dir() -> Path:
+    """Folder of cached decompositions: ``$ISFGRASP_CACHE/coacd``, else
+    ``~/.cache/isfgrasp/coacd``."""
+    root = os.environ.get("ISFGRASP_CACHE")
+    base = Path(root).expanduser() if root else Path.home() / ".cache" / "isfgrasp"
+    return base / "coacd"
+
+
+def _sample_faces(
+    vertices: Array, faces: IntArray, face_ids: IntArray, spacing: float, rng: np.random.Generator
+) -> tuple[Array, IntArray]:
+    """Points on the given faces, about one per ``spacing**2`` of area (at least one each)."""
+    tri = vertices[faces[face_ids]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    count = np.maximum(1, np.ceil(area / spacing**2)).astype(np.int64)
+    which = np.repeat(np.arange(len(face_ids)), count)
+    u = rng.random((len(which), 2))
+    flip = u.sum(axis=1) > 1.0
+    u[flip] = 1.0 - u[flip]
+    t = tri[which]
+    points = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+    return points, face_ids[which]
+
+
+class _SurfaceProbe:
+    """Dense samples of the original surface (inside the region) with outward normals."""
+
+    def __init__(self, mesh: trimesh.Trimesh, region_points: ArrayLike | None, *,
+                 radius: float, spacing: float, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.spacing = spacing
+        self.radius = radius
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        if region_points is None:
+            face_ids = np.arange(len(faces), dtype=np.int64)
+            self.region_tree = None
+        else:
+            region = np.asarray(region_points, dtype=np.float64).reshape(-1, 3)
+            self.region_tree = KDTree(region)
+            d, _ = self.region_tree.query(np.asarray(mesh.triangles_center, dtype=np.float64))
+            tri = vertices[faces]
+            longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+            face_ids = np.nonzero(d < radius + longest + 1e-3)[0].astype(np.int64)
+        self.empty = len(face_ids) == 0
+        if self.empty:
+            return
+        self.samples, self.sample_faces = _sample_faces(vertices, faces, face_ids, spacing,
+                                                        self.rng)
+        self.face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
+        self.face_offsets = np.einsum("ij,ij->i", self.face_normals,
+                                      np.asarray(mesh.triangles_center, dtype=np.float64))
+        self.normals = self.face_normals[self.sample_faces]
+        self.tree = KDTree(self.samples)
+
+    def heights(self, vertices: Array, faces: IntArray) -> tuple[Array, IntArray]:
+        """Height above the surface of points sampled on one part, and the face under each
+        (only points inside the region and within 1 mm of the surface)."""
+        if self.empty:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        points, _ = _sample_faces(vertices, faces, np.arange(len(faces), dtype=np.int64),
+                                  self.spacing, self.rng)
+        points = np.vstack([points, vertices])
+        if self.region_tree is not None:
+            d, _ = self.region_tree.query(points)
+            points = points[d < self.radius]
+        if len(points) == 0:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        dist, j = self.tree.query(points)
+        height = np.einsum("ij,ij->i", points - self.samples[j], self.normals[j])
+        near = dist < 1e-3
+        return height[near], self.sample_faces[j[near]]
+
+    def fill(self, part: tuple[Array, IntArray]) -> float:
+        h, _ = self.heights(*part)
+        return float(max(0.0, h.max())) if len(h) else 0.0
+
+
+def convex_fill(
+    mesh: trimesh.Trimesh,
+    parts: tuple[tuple[Array, IntArray], ...] | list[tuple[Array, IntArray]],
+    region_points: ArrayLike | None = None,
+    *,
+    radius: float = 0.003,
+    spacing: float = 1e-4,
+    seed: int = 0,
+) -> float:
+    """Largest height (metres) of the parts' surfaces above the original surface.
+
+    Points are sampled on every part's surface (about one per ``spacing**2``) and on the
+    original surface; a part point's height is its offset from the nearest original
+    sample along that sample's outward face normal, so positive heights stick out of the
+    original solid (filling a groove) and points inside (cut faces) are negative.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The original mesh, outward normals.
+    parts : sequence of ((n, 3) float, (m, 3) int)
+        Convex parts in the mesh's frame.
+    region_points : (k, 3) float, metres, optional
+        Check only within ``radius`` of these points (e.g. the finger's contact patch).
+        Default: the whole surface.
+    radius, spacing : float, metres
+        Region radius and sampling spacing.
+    seed : int
+        Seed of the sampling.
+
+    Returns
+    -------
+    float
+        The fill in metres, ``0.0`` when nothing sticks out.
+    """
+    probe = _SurfaceProbe(mesh, region_points, radius=radius, spacing=spacing, seed=seed)
+    return max([probe.fill(p) for p in parts], default=0.0)
+
+
+def _clip(part: tuple[Array, IntArray], normal: Array, offset: float
+          ) -> tuple[Array, IntArray] | None:
+    """The convex part cut to the half-space ``normal . x <= offset``."""
+    v, f = part
+    side = v @ normal - offset
+    keep = v[side <= 0.0]
+    edges = np.unique(np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1),
+                      axis=0)
+    a, b = side[edges[:, 0]], side[edges[:, 1]]
+    cross = (a < 0) != (b < 0)
+    ea, eb = edges[cross, 0], edges[cross, 1]
+    t = (a[cross] / (a[cross] - b[cross]))[:, None]
+    points = np.vstack([keep, v[ea] + t * (v[eb] - v[ea])])
+    if len(points) < 4:
+        return None
+    return _hull_part(points)
+
+
+def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> NDArray[np.bool_]:
+    """Which points lie inside the convex part (within ``tol`` metres)."""
+    v, f = part
+    tri = v[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    centre = v.mean(axis=0)
+    off = np.einsum("ij,ij->i", n, tri[:, 0])
+    flip = n @ centre > off  # make the normals point out of the part
+    n[flip], off[flip] = -n[flip], -off[flip]
+    return np.asarray(np.all(points @ n.T - off <= tol, axis=1))
+
+
+def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill: float,
+            max_planes: int) -> list[tuple[Array, IntArray]]:
+    """Replace every part that sticks out by more than ``max_fill`` with copies of it cut
+    to the back of original face planes it sticks out over.
+
+    Over a concave region the original surface bounds the hollow from outside, so a copy
+    cut behind one of its face planes never enters the hollow. The planes are chosen
+    greedily (set cover) until every original surface sample inside the part lies within
+    ``max_fill`` behind some plane, i.e. the copies together keep the surface to that
+    depth; at most ``max_planes`` per part.
+    """
+    out: list[tuple[Array, IntArray]] = []
+    tol = max_fill
+    for part in parts:
+        h, face = probe.heights(*part)
+        if not len(h) or h.max() <= max_fill:
+            out.append(part)
+            continue
+        # candidate planes: one per distinct plane of the faces the part sticks out over
+        cand: dict[tuple[float, ...], int] = {}
+        for fi in np.unique(face[h > 0.1 * max_fill]):
+            key = (*np.round(probe.face_normals[fi], 4),
+                   round(float(probe.face_offsets[fi]) / 1e-6))
+            cand.setdefault(key, int(fi))
+        faces = np.array(sorted(cand.values()), dtype=np.int64)
+        normals, offsets = probe.face_normals[faces], probe.face_offsets[faces]
+        samples = probe.samples[_inside(part, probe.samples)]
+        covers = (samples @ normals.T - offsets) <= tol  # (samples, planes)
+        chosen: list[int] = []
+        left = np.ones(len(samples), dtype=bool)
+        while left.any() and len(chosen) < max_planes:
+            gain = covers[left].sum(axis=0)
+            k = int(np.argmax(gain))
+            if gain[k] == 0:
+                break
+            chosen.append(k)
+            left &= ~covers[:, k]
+        if left.any():
+            logger.info("cut part: %d of %d surface samples stay more than %.3f mm outside "
+                        "every cut copy", int(left.sum()), len(samples), tol * 1e3)
+        pieces = [p for p in (_clip(part, normals[k], float(offsets[k])) for k in sorted(chosen))
+                  if p is not None]
+        out.extend(pieces or [part])  # never drop material without a replacement
+    return out
+
+
+def _mesh_hash(mesh: trimesh.Trimesh) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()[:32]
+
+
+def _load_parts(path: Path) -> list[tuple[Array, IntArray]] | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            vertices = np.asarray(z["vertices"], dtype=np.float64)
+            faces = np.asarray(z["faces"], dtype=np.int64)
+            vstart = np.asarray(z["vertex_start"], dtype=np.int64)
+            fstart = np.asarray(z["face_start"], dtype=np.int64)
+    except (OSError, KeyError, ValueError) as exc:
+        logger.warning("ignoring unreadable decomposition cache %s (%s)", path, exc)
+        return None
+    return [
+        (vertices[vstart[i] : vstart[i + 1]], faces[fstart[i] : fstart[i + 1]])
+        for i in range(len(vstart) - 1)
+    ]
+
+
+def _save_parts(path: Path, parts: list[tuple[Array, IntArray]], **extra: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
+    os.close(fd)
+    try:
+        np.savez(
+            tmp,
+            vertices=np.vstack([v for v, _ in parts]),
+            faces=np.vstack([f for _, f in parts]),
+            vertex_start=np.concatenate([[0], np.cumsum([len(v) for v, _ in parts])]).astype(
+                np.int64
+            ),
+            face_start=np.concatenate([[0], np.cumsum([len(f) for _, f in parts])]).astype(
+                np.int64
+            ),
+            **extra,
+        )
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _hull_part(vertices: ArrayLike) -> tuple[Array, IntArray] | None:
+    try:
+        hull = trimesh.convex.convex_hull(np.asarray(vertices, dtype=np.float64))
+    except Exception:  # qhull fails on flat or degenerate point sets
+        return None
+    if len(hull.faces) < 4 or not hull.volume > 1e-15:
+        return None
+    return (
+        np.ascontiguousarray(hull.vertices, dtype=np.float64),
+        np.ascontiguousarray(hull.faces, dtype=np.int64),
+    )
+
+
+def coacd_parts(
+    mesh: trimesh.Trimesh,
+    threshold: float,
+    *,
+    seed: int = 0,
+    folder: Path | None = None,
+) -> list[tuple[Array, IntArray]]:
+    """CoACD's convex parts of ``mesh`` at one concavity threshold, cached in ``folder``.
+
+    Each part is replaced by the convex hull of its vertices; degenerate parts are dropped.
+    """
+    path = None
+    if folder is not None:
+        path = folder / f"{_mesh_hash(mesh)}-t{threshold!r}-s{seed}-v{_FORMAT_VERSION}.npz"
+        if path.exists():
+            cached = _load_parts(path)
+            if cached is not None:
+                return cached
+    coacd = require_coacd()
+    cmesh = coacd.Mesh(
+        np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+        np.ascontiguousarray(mesh.faces, dtype=np.int32),
+    )
+    # A watertight mesh is cut as it is; CoACD's manifold preprocessing would remesh it
+    # on a voxel grid and move the surface.
+    pre = "off" if mesh.is_watertight else "on"
+    raw = coacd.run_coacd(cmesh, threshold=threshold, preprocess_mode=pre, seed=seed)
+    parts = [p for p in (_hull_part(v) for v, _ in raw) if p is not None]
+    if path is not None and parts:
+        _save_parts(path, parts)
+    return parts
+
+
+def decompose(
+    mesh: trimesh.Trimesh,
+    *,
+    region_points: ArrayLike | None = None,
+    max_fill: float = 1e-4,
+    thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS,
+    max_planes: int = 48,
+    seed: int = 0,
+    cache: bool | str | os.PathLike[str] = True,
+) -> ConvexDecomposition:
+    """Convex parts of ``mesh`` whose fill inside the region is at most ``max_fill``.
+
+    Candidates, in order: the convex hull, then CoACD at each threshold; each one as it
+    is, then with its offending parts cut to the back of the face planes they stick out
+    over (at most ``max_planes`` per part, see :func:`_refine`). The first whose fill
+    passes wins, else the one with the least fill. A groove is usually done by the cut
+    hull, without running CoACD.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Mesh in metres (any frame; the parts are in the same frame).
+    region_points : (k, 3) float, metres, optional
+        Where the shape matters (the contact patch); default: the whole surface.
+    max_fill : float, metres
+        Largest allowed fill, see :func:`convex_fill`.
+    thresholds : tuple of float
+        CoACD concavity thresholds to try, coarse to fine, after the plain hull.
+    max_planes : int
+        Most cuts per offending part.
+    seed : int
+        CoACD's and the sampling's seed.
+    cache : bool or path
+        Where results are cached: ``True``: :func:`cache_dir`; a path: that folder;
+        ``False``: nowhere.
+
+    Returns
+    -------
+    ConvexDecomposition
+        ``passed`` is False (and a warning is logged) when no candidate passes.
+
+    Raises
+    ------
+    MissingExtraError
+        If CoACD is needed and not installed.
+    ValueError
+        If the mesh has no triangles or no usable part comes out.
+    """
+    if len(mesh.faces) == 0:
+        raise ValueError("cannot decompose a mesh with no triangles")
+    region = None if region_points is None else np.asarray(region_points, dtype=np.float64)
+    folder: Path | None
+    if cache is True:
+        folder = cache_dir()
+    elif cache is False:
+        folder = None
+    else:
+        folder = Path(cache)
+    path = None
+    if folder is not None:
+        region_hash = "all" if region is None else hashlib.sha256(region.tobytes()).hexdigest()
+        settings = (f"{max_fill!r};{thresholds!r};{max_planes};{seed};{region_hash};"
+                    f"v{_FORMAT_VERSION}")
+        digest = hashlib.sha256(settings.encode()).hexdigest()[:16]
+        path = folder / f"{_mesh_hash(mesh)}-result-{digest}.npz"
+        cached = _load_result(path)
+        if cached is not None:
+            return cached
+
+    spacing = 1e-4 if region is not None else 2e-4
+    probe = _SurfaceProbe(mesh, region, radius=0.003, spacing=spacing, seed=seed)
+    tried: list[ConvexDecomposition] = []
+    best: ConvexDecomposition | None = None
+    for threshold in [None, *thresholds]:  # None: the plain hull
+        if threshold is None:
+            hull = _hull_part(mesh.vertices)
+            parts = [] if hull is None else [hull]
+        else:
+            parts = coacd_parts(mesh, threshold, seed=seed, folder=folder)
+        if not parts:
+            continue
+        method = "hull" if threshold is None else "coacd"
+        dec = _result(probe, parts, method, threshold, max_fill)
+        if not dec.passed:
+            tried.append(dec)
+            dec = _result(probe, _refine(probe, parts, max_fill, max_planes), f"{method}+cut",
+                          threshold, max_fill)
+        tried.append(dec)
+        if dec.passed:
+            best = dec
+            break
+    if best is None:
+        if not tried:
+            raise ValueError("convex decomposition produced no usable part (degenerate mesh?)")
+        best = min(tried, key=lambda d: d.fill_m)
+    if not best.passed:
+        logger.warning(
+            "convex parts stick out of the surface by %.3f mm (> %.3f mm) at best",
+            best.fill_m * 1e3, max_fill * 1e3,
+        )
+    if path is not None:
+        _save_result(path, best)
+    return best
+
+
+def _result(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], method: str,
+            threshold: float | None, max_fill: float) -> ConvexDecomposition:
+    fill = max([probe.fill(p) for p in parts], default=0.0)
+    logger.info("decomposition %s threshold=%s: %d parts, fill %.4f mm",
+                method, threshold, len(parts), fill * 1e3)
+    return ConvexDecomposition(tuple(parts), method, threshold, fill, fill <= max_fill)
+
+
+def _load_result(path: Path) -> ConvexDecomposition | None:
+    if not path.exists():
+        return None
+    parts = _load_parts(path)
+    if parts is None:
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            method = str(z["method"])
+            threshold = float(z["threshold"])
+            fill = float(z["fill_m"])
+            passed = bool(z["passed"])
+    except (OSError, KeyError, ValueError):
+        return None
+    return ConvexDecomposition(tuple(parts), method,
+                               None if np.isnan(threshold) else threshold, fill, passed)
+
+
+def _save_result(path: Path, dec: ConvexDecomposition) -> None:
+    _save_parts(path, list(dec.parts), method=np.str_(dec.method),
+                threshold=np.float64(np.nan if dec.threshold is None else dec.threshold),
+                fill_m=np.float64(dec.fill_m), passed=np.bool_(dec.passed))

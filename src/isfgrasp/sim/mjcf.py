@@ -1,0 +1,414 @@
+"""MuJoCo model of a gripper and an object, generated from :class:`~isfgrasp.gripper.Gripper`.
+
+The model (MJCF text, meshes inline, so it can be written out and inspected):
+
+- ``isf_target``: a mocap body, the commanded pose of the hand.
+- ``isf_gripper``: the base link on a free joint, welded to ``isf_target`` (a stiff weld
+  equality), with gravity compensation on every link. A probe found that fingers under a
+  teleported mocap body transmit almost no friction; the weld makes the hand a dynamic
+  body that follows its target.
+- One body per link below the base, rebuilt from the kinematic table's chains (each link's
+  parent is the link whose chain is its chain minus the last joint). URDF semantics map
+  one to one: body pose = joint origin, then a ``slide`` (prismatic) or ``hinge``
+  (revolute) joint at the body origin with the URDF axis. Joint values in MuJoCo are the
+  URDF joint values.
+- Mimic joints: one MuJoCo joint per URDF joint; per actuated DOF the first joint is the
+  master and every other joint driven by the same DOF is tied to it by a joint equality
+  with ``polycoef = (offset, multiplier)`` relative to the master.
+- One force-limited position servo per hand joint (masters and mimics, so that a
+  symmetric grip puts no load on the equalities); limits and gains are set per trial
+  (see :mod:`isfgrasp.sim.lift`).
+- Collision geometry: the convex parts of every link mesh and of the object
+  (:mod:`isfgrasp.sim.decomposition`). Hand geoms collide with the object and the table,
+  never with each other; hand geoms have contact priority, so the hand's friction
+  applies. Contacts: condim 4 (sliding + torsional friction), elliptic cones, impratio
+  10, Newton solver, ``implicitfast``.
+- ``isf_object``: the object on a free joint; its frame is the object frame, and its
+  mass and inertia come from the original (watertight) mesh and a density, not from the
+  overlapping convex parts.
+- Optional ``isf_table``: a plane at the object's lowest point (file orientation).
+"""
+
+from __future__ import annotations
+
+import logging
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+
+from .._kinematics import JOINT_FIXED, JOINT_PRISMATIC, KinematicTable
+from ..errors import GripperFormatError
+from ..frames import quaternion_xyzw_from_matrix
+from ._deps import require_mujoco
+from .config import SimConfig
+from .decomposition import ConvexDecomposition, decompose
+
+if TYPE_CHECKING:
+    from ..gripper import Gripper
+
+__all__ = ["SimModel", "build_model", "link_parents", "mass_properties"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# collision bits: hand, object, table
+_HAND, _OBJECT, _TABLE = 1, 2, 4
+
+
+@dataclass(frozen=True, eq=False)
+class SimModel:
+    """A compiled MuJoCo model and the indices the lift test needs.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    xml : str
+        The MJCF it was compiled from.
+    gripper : Gripper
+    object_mesh : trimesh.Trimesh
+        The object in metres, object frame.
+    object_mass : float, kg
+    object_com : (3,) float, metres, object frame
+    table_z : float or None
+        Height of the table plane (object frame, file orientation), None without table.
+    base_body, object_body, mocap : int
+        Body ids of the hand base and the object; mocap index of the target.
+    base_qpos, object_qpos : int
+        qpos addresses of the two free joints (7 values each, position then quat wxyz).
+    base_dof, object_dof : int
+        dof addresses of the two free joints (6 values each).
+    joint_qpos : (n,) int
+        qpos address of every hinge/slide joint of the hand.
+    joint_dof : (n,) int
+    joint_actuated, joint_multiplier, joint_offset : (n,) arrays
+        Joint value = multiplier * q[actuated] + offset.
+    actuator : (n,) int
+        Actuator id of the servo of every hand joint.
+    link_body : dict of str to int
+        Body id of every link.
+    finger_bodies : tuple of int
+        Body id of each finger's link, in ``gripper.fingers`` order.
+    hand_geom_mask, object_geom_mask : (ngeom,) bool
+    decompositions : dict of str to ConvexDecomposition
+        Per link name, and ``"object"``.
+    """
+
+    model: Any
+    xml: str
+    gripper: Gripper
+    object_mesh: trimesh.Trimesh
+    object_mass: float
+    object_com: Array
+    table_z: float | None
+    base_body: int
+    object_body: int
+    mocap: int
+    base_qpos: int
+    object_qpos: int
+    base_dof: int
+    object_dof: int
+    joint_qpos: IntArray
+    joint_dof: IntArray
+    joint_actuated: IntArray
+    joint_multiplier: Array
+    joint_offset: Array
+    actuator: IntArray
+    link_body: dict[str, int]
+    finger_bodies: tuple[int, ...]
+    hand_geom_mask: NDArray[np.bool_]
+    object_geom_mask: NDArray[np.bool_]
+    decompositions: dict[str, ConvexDecomposition]
+
+    def joint_values(self, q: ArrayLike) -> Array:
+        """``(n,)`` value of every hand joint at actuated values ``q`` (k,)."""
+        qa = np.asarray(q, dtype=np.float64)
+        return np.where(self.joint_actuated >= 0,
+                        self.joint_multiplier * qa[np.maximum(self.joint_actuated, 0)]
+                        + self.joint_offset, 0.0)
+
+
+def link_parents(table: KinematicTable) -> list[int]:
+    """Parent link index of every link (``-1`` for the base), from the chains.
+
+    Raises
+    ------
+    GripperFormatError
+        If a link's chain minus its last joint is not the chain of another link.
+    """
+    starts = table.chain_start
+    parents: list[int] = []
+    for i in range(len(table.link_names)):
+        n = int(starts[i + 1] - starts[i])
+        if n == 0:
+            parents.append(-1)
+            continue
+        found = -1
+        for p in range(len(table.link_names)):
+            if p == i or int(starts[p + 1] - starts[p]) != n - 1:
+                continue
+            if all(_same_entry(table, int(starts[i]) + e, int(starts[p]) + e)
+                   for e in range(n - 1)):
+                found = p
+                break
+        if found < 0:
+            raise GripperFormatError(
+                f"cannot find the parent link of '{table.link_names[i]}' in the kinematic "
+                "table.", fix="check the URDF's tree below the base link.")
+        parents.append(found)
+    if parents.count(-1) != 1 or parents[0] != -1:
+        raise GripperFormatError("the kinematic table must hold exactly one base link, first.")
+    return parents
+
+
+def _same_entry(t: KinematicTable, a: int, b: int) -> bool:
+    return bool(np.array_equal(t.origins[a], t.origins[b]) and np.array_equal(t.axes[a], t.axes[b])
+                and t.types[a] == t.types[b] and t.actuated[a] == t.actuated[b]
+                and t.multiplier[a] == t.multiplier[b] and t.offset[a] == t.offset[b])
+
+
+def mass_properties(mesh: trimesh.Trimesh | None, density: float,
+                    mass: float | None = None) -> tuple[float, Array, Array]:
+    """``(mass kg, com (3,), inertia (3, 3) about the com)`` of a solid mesh.
+
+    A mesh that is not watertight is replaced by its convex hull; no mesh gives a 1 g
+    point-like body. ``mass`` overrides the density.
+    """
+    if mesh is None or len(mesh.faces) == 0:
+        m = 1e-3 if mass is None else mass
+        return m, np.zeros(3), np.eye(3) * 1e-9
+    solid = _outward(mesh)
+    if not (solid.is_watertight and solid.volume > 0):
+        solid = mesh.convex_hull
+    volume = float(solid.volume)
+    if not volume > 0:
+        m = 1e-3 if mass is None else mass
+        return m, np.asarray(mesh.centroid, dtype=np.float64), np.eye(3) * 1e-9
+    m = density * volume if mass is None else float(mass)
+    com = np.asarray(solid.center_mass, dtype=np.float64)
+    inertia = np.asarray(solid.moment_inertia, dtype=np.float64) * (m / volume)  # unit density
+    w = np.linalg.eigvalsh(inertia)
+    if w.min() < 1e-12:
+        inertia = inertia + np.eye(3) * (1e-12 - min(w.min(), 0.0))
+    return m, com, inertia
+
+
+def _outward(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh with outward normals (a closed mesh wound inside out is flipped)."""
+    if mesh.is_watertight and mesh.volume < 0:
+        mesh = mesh.copy()
+        mesh.invert()
+    return mesh
+
+
+def _f(values: Iterable[float] | float) -> str:
+    if isinstance(values, float | int | np.floating):
+        return repr(float(values))
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _quat_wxyz(T: Array) -> list[float]:
+    x, y, z, w = quaternion_xyzw_from_matrix(T)
+    return [float(w), float(x), float(y), float(z)]
+
+
+def _inertial(parent: ET.Element, mass: float, com: Array, inertia: Array) -> None:
+    I = inertia
+    ET.SubElement(parent, "inertial", pos=_f(com), mass=_f(mass),
+                  fullinertia=_f([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]))
+
+
+def _add_meshes(asset: ET.Element, body: ET.Element, prefix: str, dec: ConvexDecomposition,
+                geom_class: str) -> None:
+    for k, (v, f) in enumerate(dec.parts):
+        name = f"{prefix}_{k}"
+        ET.SubElement(asset, "mesh", name=name, vertex=_f(v.ravel()),
+                      face=" ".join(str(int(i)) for i in f.ravel()))
+        ET.SubElement(body, "geom", {"name": name, "type": "mesh", "mesh": name,
+                                     "class": geom_class})
+
+
+def build_model(
+    gripper: Gripper,
+    object_mesh: trimesh.Trimesh,
+    *,
+    config: SimConfig | None = None,
+    table: bool = False,
+    object_region: ArrayLike | None = None,
+    seed: int = 0,
+    cache: bool | str = True,
+) -> SimModel:
+    """Decompose the meshes and compile the MuJoCo model of ``gripper`` and the object.
+
+    Parameters
+    ----------
+    gripper : Gripper
+    object_mesh : trimesh.Trimesh
+        The object in metres, object frame.
+    config : SimConfig, optional
+    table : bool
+        Add a table plane at the object's lowest point.
+    object_region : (n, 3) float, metres, optional
+        Where the object's decomposition must keep its shape (the planned contacts);
+        default: the whole surface.
+    seed : int
+        CoACD's seed.
+    cache : bool or path
+        Decomposition cache, see :func:`isfgrasp.sim.decomposition.decompose`.
+
+    Returns
+    -------
+    SimModel
+
+    Raises
+    ------
+    MissingExtraError
+        If mujoco or coacd is missing.
+    GripperFormatError
+        If the kinematic table cannot be turned into a tree.
+    """
+    mujoco = require_mujoco()
+    cfg = (config or SimConfig()).validate()
+    t = gripper.table
+    parents = link_parents(t)
+
+    object_mesh = _outward(object_mesh)
+    decs: dict[str, ConvexDecomposition] = {}
+    for name, link_mesh in gripper.link_meshes.items():
+        mesh = _outward(link_mesh)
+        patches = [f.patch.vertices for f in gripper.fingers if f.link == name]
+        region = np.vstack(patches) if patches else None
+        decs[name] = decompose(mesh, region_points=region, seed=seed, cache=cache,
+                               max_fill=cfg.max_fill if patches else cfg.max_fill_other)
+    decs["object"] = decompose(object_mesh, region_points=object_region, seed=seed,
+                               cache=cache, max_fill=cfg.max_fill)
+
+    root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
+                  solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81")
+    default = ET.SubElement(root, "default")
+    common = {"condim": "4", "solref": _f(cfg.solref), "solimp": _f(cfg.solimp),
+              "friction": _f([cfg.friction, cfg.torsional_friction, 1e-4])}
+    d_hand = ET.SubElement(default, "default", {"class": "hand"})
+    ET.SubElement(d_hand, "geom", {"contype": str(_HAND), "conaffinity": "0", "priority": "1",
+                                   "rgba": "0.6 0.6 0.65 1", **common})
+    d_obj = ET.SubElement(default, "default", {"class": "object"})
+    ET.SubElement(d_obj, "geom", {"contype": str(_OBJECT), "conaffinity": str(_HAND | _TABLE),
+                                  "rgba": "0.9 0.5 0.2 1", **common})
+    asset = ET.SubElement(root, "asset")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "body", name="isf_target", mocap="true")
+
+    bodies: list[ET.Element] = []
+    joint_names: list[str] = []
+    joint_elems: list[ET.Element] = []
+    joint_entry: list[int] = []
+    for i, link in enumerate(t.link_names):
+        if parents[i] < 0:
+            body = ET.SubElement(world, "body", name="isf_gripper", gravcomp="1")
+            ET.SubElement(body, "freejoint", name="isf_gripper_free")
+        else:
+            e = int(t.chain_start[i + 1]) - 1
+            origin = t.origins[e]
+            body = ET.SubElement(bodies[parents[i]], "body", name=f"link:{link}",
+                                 pos=_f(origin[:3, 3]), quat=_f(_quat_wxyz(origin)),
+                                 gravcomp="1")
+            if t.types[e] != JOINT_FIXED:
+                jname = f"joint:{link}"
+                attrs = {"name": jname, "axis": _f(t.axes[e]), "pos": "0 0 0",
+                         "type": "slide" if t.types[e] == JOINT_PRISMATIC else "hinge"}
+                joint_elems.append(ET.SubElement(body, "joint", attrs))
+                joint_names.append(jname)
+                joint_entry.append(e)
+        bodies.append(body)
+        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
+        if link in decs:
+            _add_meshes(asset, body, f"hand{i}", decs[link], "hand")
+
+    obj_mass, obj_com, obj_inertia = mass_properties(object_mesh, cfg.density, cfg.object_mass)
+    obj = ET.SubElement(world, "body", name="isf_object")
+    ET.SubElement(obj, "freejoint", name="isf_object_free")
+    _inertial(obj, obj_mass, obj_com, obj_inertia)
+    _add_meshes(asset, obj, "object", decs["object"], "object")
+    table_z = None
+    if table:
+        table_z = float(np.asarray(object_mesh.vertices)[:, 2].min())
+        ET.SubElement(world, "geom", {"name": "isf_table", "type": "plane", "size": "0 0 1",
+                                      "pos": _f([0.0, 0.0, table_z]), "contype": str(_TABLE),
+                                      "conaffinity": str(_HAND | _OBJECT),
+                                      "rgba": "0.8 0.8 0.8 1", **common})
+
+    # actuated DOFs: master joint = first joint driven by the DOF
+    entries = np.asarray(joint_entry, dtype=np.int64)
+    j_act = t.actuated[entries] if len(entries) else np.zeros(0, np.int64)
+    j_mult = t.multiplier[entries] if len(entries) else np.zeros(0)
+    j_off = t.offset[entries] if len(entries) else np.zeros(0)
+    equality = ET.SubElement(root, "equality")
+    ET.SubElement(equality, "weld", name="isf_hold", body1="isf_target", body2="isf_gripper",
+                  relpose="0 0 0 1 0 0 0", solref="0.004 1")
+    actuator = ET.SubElement(root, "actuator")
+    for a in range(t.n_actuated):
+        driven = [j for j in range(len(joint_names)) if j_act[j] == a and j_mult[j] != 0]
+        if not driven:
+            raise GripperFormatError(f"actuated joint '{t.actuated_names[a]}' moves no link "
+                                     "below the base.")
+        plain = [j for j in driven if j_mult[j] == 1.0 and j_off[j] == 0.0]
+        m = plain[0] if plain else driven[0]
+        lo, hi = j_mult[m] * t.lower[a] + j_off[m], j_mult[m] * t.upper[a] + j_off[m]
+        if np.isfinite(lo) and np.isfinite(hi):
+            joint_elems[m].set("range", _f(sorted([lo, hi])))
+            joint_elems[m].set("solreflimit", "0.002 1")
+        for j in driven:
+            if j == m:
+                continue
+            ratio = j_mult[j] / j_mult[m]
+            ET.SubElement(equality, "joint", joint1=joint_names[j], joint2=joint_names[m],
+                          polycoef=_f([j_off[j] - ratio * j_off[m], ratio, 0.0, 0.0, 0.0]),
+                          solref="0.004 1")
+    for jname in joint_names:  # gains and force limits are set per trial
+        ET.SubElement(actuator, "position", name=f"servo:{jname}", joint=jname, kp="1",
+                      forcelimited="true", forcerange="-1 1")
+
+    ET.indent(root)
+    xml = ET.tostring(root, encoding="unicode")
+    model = mujoco.MjModel.from_xml_string(xml)
+
+    def jid(name: str) -> int:
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name))
+
+    def bid(name: str) -> int:
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
+
+    base, objb = bid("isf_gripper"), bid("isf_object")
+    link_body = {link: (base if parents[i] < 0 else bid(f"link:{link}"))
+                 for i, link in enumerate(t.link_names)}
+    hand_bodies = set(link_body.values())
+    geom_body = np.asarray(model.geom_bodyid)
+    jids = [jid(n) for n in joint_names]
+    return SimModel(
+        model=model, xml=xml, gripper=gripper, object_mesh=object_mesh, object_mass=obj_mass,
+        object_com=obj_com, table_z=table_z, base_body=base, object_body=objb,
+        mocap=int(model.body_mocapid[bid("isf_target")]),
+        base_qpos=int(model.jnt_qposadr[jid("isf_gripper_free")]),
+        object_qpos=int(model.jnt_qposadr[jid("isf_object_free")]),
+        base_dof=int(model.jnt_dofadr[jid("isf_gripper_free")]),
+        object_dof=int(model.jnt_dofadr[jid("isf_object_free")]),
+        joint_qpos=np.array([model.jnt_qposadr[j] for j in jids], dtype=np.int64),
+        joint_dof=np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64),
+        joint_actuated=np.asarray(j_act, dtype=np.int64), joint_multiplier=np.asarray(j_mult),
+        joint_offset=np.asarray(j_off),
+        actuator=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                                             f"servo:{n}") for n in joint_names], dtype=np.int64),
+        link_body=link_body,
+        finger_bodies=tuple(link_body[f.link] for f in gripper.fingers),
+        hand_geom_mask=np.isin(geom_body, sorted(hand_bodies)),
+        object_geom_mask=geom_body == objb,
+        decompositions=decs,
+    )

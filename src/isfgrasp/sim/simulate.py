@@ -1,0 +1,276 @@
+"""Simulate the grasps of a grasps file (``isfgrasp.grasps/1``) and collect a report."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import GraspFileError, InputError, ObjectFormatError
+from ..frames import transform_points
+from .config import SimConfig
+from .lift import LiftResult, lift_test, settle_on_table, setup_grasp
+from .mjcf import build_model
+from .report import GraspSimResult, SimReport
+
+if TYPE_CHECKING:
+    from ..gripper import Gripper
+
+__all__ = ["simulate_grasps", "resolve_gripper"]
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[[int, int, GraspSimResult], None]
+
+
+def resolve_gripper(spec: Gripper | str | os.PathLike[str] | None,
+                    doc: Mapping[str, Any] | None = None,
+                    base: Path | None = None) -> tuple[Gripper, str | None]:
+    """A gripper from a Gripper, a ``*.gripper.toml`` path, a built-in name, or (None) the
+    grasps file's ``gripper`` record; returns ``(gripper, path or None)``.
+
+    Raises
+    ------
+    GraspFileError
+        If nothing names a gripper that exists.
+    """
+    from ..builtin import builtin_gripper_path, builtin_names
+    from ..gripper import Gripper, load_gripper
+
+    if isinstance(spec, Gripper):
+        return spec, None if spec.path is None else str(spec.path)
+    if spec is not None:
+        text = str(spec)
+        path = Path(text).expanduser()
+        if path.is_file():
+            return load_gripper(path), str(path.resolve())
+        if text in builtin_names():
+            p = builtin_gripper_path(text)
+            return load_gripper(p), str(p)
+        raise InputError(f"gripper {text!r} is neither a file nor a built-in gripper.",
+                         fix=f"pass a *.gripper.toml or one of {', '.join(builtin_names())}.")
+    record = (doc or {}).get("gripper") or {}
+    recorded = record.get("path")
+    if recorded:
+        path = Path(recorded).expanduser()
+        if not path.is_absolute() and base is not None:
+            path = base / path
+        if path.is_file():
+            return load_gripper(path), str(path.resolve())
+    builtin = record.get("builtin")
+    if builtin:
+        p = builtin_gripper_path(str(builtin))
+        return load_gripper(p), str(p)
+    raise GraspFileError(f"the gripper recorded in the grasps file ({recorded!r}) does not "
+                         "exist and it names no built-in gripper.", field="gripper.path",
+                         fix="pass the gripper (--gripper PATH or a built-in name).")
+
+
+def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | None,
+                    doc: Mapping[str, Any], base: Path | None, source: str | None
+                    ) -> tuple[Path, float]:
+    record = doc.get("object") or {}
+    if object_path is None:
+        recorded = record.get("path")
+        if not recorded:
+            raise GraspFileError("the grasps file records no object path.", path=source,
+                                 field="object.path", fix="pass the object (--object PATH).")
+        path = Path(recorded).expanduser()
+        if not path.is_absolute() and base is not None and (base / path).is_file():
+            path = base / path
+        if not path.is_file():
+            raise ObjectFormatError(f"the object mesh {str(path)!r} recorded in the grasps "
+                                    "file does not exist.", path=source, field="object.path",
+                                    fix="pass the object (--object PATH --scale S).")
+    else:
+        path = Path(object_path).expanduser()
+        if not path.is_file():
+            raise ObjectFormatError("the object mesh does not exist.", path=path,
+                                    fix="check the path to the object file.")
+    if scale is None:
+        scale = record.get("scale", 1.0)
+    if not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0:
+        raise GraspFileError(f"object scale must be a positive number, got {scale!r}.",
+                             path=source, field="object.scale", fix="pass --scale S.")
+    return path, float(scale)
+
+
+def _failed(reason: str, n_fingers: int) -> LiftResult:
+    nan = float("nan")
+    return LiftResult(success=False, force_margin_n=None, slip_mm=nan, slip_deg=nan,
+                      closing_motion_mm=nan, sim_time_s=0.0, grip_force_n=nan, reason=reason,
+                      fingers_touching=(False,) * n_fingers)
+
+
+def simulate_grasps(
+    grasps: str | os.PathLike[str] | Mapping[str, Any],
+    *,
+    object_path: str | os.PathLike[str] | None = None,
+    scale: float | None = None,
+    gripper: Gripper | str | os.PathLike[str] | None = None,
+    top: int | None = None,
+    table: bool = False,
+    grip_force: float | None = None,
+    friction: float | None = None,
+    seed: int = 0,
+    config: SimConfig | None = None,
+    margin: bool = True,
+    cache: bool | str = True,
+    progress: Progress | None = None,
+) -> SimReport:
+    """Lift-and-shake test of every grasp of a grasps file (see :mod:`isfgrasp.sim.lift`).
+
+    Parameters
+    ----------
+    grasps : path or dict
+        A grasps file (``isfgrasp.grasps/1``) or its parsed document.
+    object_path, scale : optional
+        The object mesh and its file-to-metres factor; default: those recorded in the
+        grasps file.
+    gripper : Gripper, path or built-in name, optional
+        Default: the gripper recorded in the grasps file.
+    top : int, optional
+        Simulate only the first ``top`` grasps.
+    table : bool
+        Rest the object on a table in its file orientation instead of floating.
+    grip_force : float, N, optional
+        Operating grip force per finger (default: ``config.grip_force``, 10 N).
+    friction : float, optional
+        Friction coefficient (default: ``config.friction``, 0.5).
+    seed : int
+        Seed of the convex decomposition (the simulation has no randomness).
+    config : SimConfig, optional
+    margin : bool
+        Find each successful grasp's force margin by bisection.
+    cache : bool or path
+        Decomposition cache (see :func:`isfgrasp.sim.decomposition.decompose`).
+    progress : callable, optional
+        Called as ``progress(i, n, result)`` after each grasp.
+
+    Returns
+    -------
+    SimReport
+        One entry per simulated grasp; a grasp that cannot be simulated (bad joints, in
+        collision, unreachable) gets ``success=False`` and a reason.
+
+    Raises
+    ------
+    GraspFileError
+        If the file is malformed or was planned for a gripper with other joints.
+    ObjectFormatError
+        If the object mesh is missing or is a point cloud.
+    MissingExtraError
+        If mujoco or coacd is not installed.
+    """
+    from ..io import FORMAT, read_grasps
+    from ..objects import load_object
+
+    t_start = time.perf_counter()
+    source: str | None = None
+    base: Path | None = None
+    if isinstance(grasps, Mapping):
+        doc: Mapping[str, Any] = grasps
+        if doc.get("format") != FORMAT:
+            raise GraspFileError(f"format is {doc.get('format')!r}, expected {FORMAT!r}.",
+                                 field="format", fix="pass a document written by "
+                                 "'isfgrasp plan'.")
+    else:
+        source = str(Path(grasps).resolve())
+        base = Path(source).parent
+        doc = read_grasps(grasps)
+    entries = doc.get("grasps")
+    if not isinstance(entries, list):
+        raise GraspFileError("'grasps' must be a list.", path=source, field="grasps")
+    if top is not None:
+        if not isinstance(top, int) or top < 1:
+            raise InputError(f"top must be a positive integer, got {top!r}.", fix="e.g. 5.")
+        entries = entries[:top]
+
+    cfg = config or SimConfig()
+    if grip_force is not None:
+        cfg = dataclasses.replace(cfg, grip_force=grip_force)
+    if friction is not None:
+        cfg = dataclasses.replace(cfg, friction=friction)
+    cfg = cfg.validate()
+
+    g, gripper_path = resolve_gripper(gripper, doc, base)
+    notes: list[str] = []
+    planned_for = (doc.get("gripper") or {}).get("name")
+    names = set(g.joint_names)
+    if entries and all(set(e.get("joints") or {}) != names for e in entries):
+        found = sorted(entries[0].get("joints") or {})
+        raise GraspFileError(
+            f"the grasps were planned for gripper {planned_for!r} with joints {found}, but "
+            f"gripper {g.name!r} has joints {sorted(names)}.", path=source,
+            field="grasps[].joints", fix="simulate with the gripper the grasps were planned "
+            "for (--gripper).")
+    if planned_for and planned_for != g.name:
+        notes.append(f"grasps planned for gripper {planned_for!r}, simulated with {g.name!r}")
+        logger.warning(notes[-1])
+
+    path, factor = _resolve_object(object_path, scale, doc, base, source)
+    obj = load_object(path, scale=factor)
+    if obj.mesh is None:
+        raise ObjectFormatError("the simulation needs a mesh, this file is a point cloud.",
+                                path=path, fix="pass a mesh of the object (--object).")
+
+    # where the object's decomposition must keep its shape: the planned contacts
+    region = []
+    for e in entries:
+        try:
+            T = np.asarray(e["pose"], dtype=np.float64)
+            q = np.array([float(e["joints"][n]) for n in g.joint_names])
+            for pts, _ in g.finger_points(q):
+                region.append(transform_points(T, pts))
+        except (KeyError, TypeError, ValueError, InputError):
+            continue
+    t_model = time.perf_counter()
+    sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
+                     object_region=np.vstack(region) if region else None)
+    object2world = settle_on_table(sm, config=cfg) if table else None
+    model_s = time.perf_counter() - t_model
+    for name, dec in sm.decompositions.items():
+        if not dec.passed:
+            notes.append(f"convex parts of {name} stick out by {dec.fill_m * 1e3:.3f} mm "
+                         "(more than max_fill)")
+
+    results: list[GraspSimResult] = []
+    for i, e in enumerate(entries):
+        rank = int(e.get("rank", i + 1)) if isinstance(e.get("rank", i + 1), int) else i + 1
+        try:
+            joints = e.get("joints") or {}
+            if set(joints) != names:
+                raise InputError(f"joints {sorted(joints)} do not match the gripper's "
+                                 f"{sorted(names)}.")
+            q = np.array([float(joints[n]) for n in g.joint_names])
+            setup = setup_grasp(sm, e.get("pose"), q, config=cfg, object2world=object2world)
+            lift = lift_test(sm, setup, config=cfg, table=table, margin=margin)
+            if e.get("collision_free") is False:
+                lift = dataclasses.replace(
+                    lift, notes=(*lift.notes, "the planner marked this grasp as colliding"))
+        except Exception as exc:  # one bad grasp must not stop the report
+            if not isinstance(exc, InputError | ValueError):
+                logger.warning("grasp rank %s: %s", rank, exc, exc_info=True)
+            lift = _failed(f"cannot simulate: {exc}", len(g.fingers))
+        results.append(GraspSimResult(rank, lift))
+        if progress is not None:
+            progress(i, len(entries), results[-1])
+
+    decomposition = {
+        name: {"method": d.method, "threshold": d.threshold, "parts": len(d.parts),
+               "fill_mm": d.fill_m * 1e3, "passed": d.passed}
+        for name, d in sm.decompositions.items()
+    }
+    return SimReport(
+        grasps=tuple(results), grasps_file=source, object_path=str(path.resolve()),
+        scale=factor, object_mass_kg=sm.object_mass, gripper_name=g.name,
+        gripper_path=gripper_path, table=table, config=cfg, decomposition=decomposition,
+        finger_links=tuple(f.link for f in g.fingers), notes=tuple(notes), model_s=model_s,
+        total_s=time.perf_counter() - t_start,
+    )

@@ -1,0 +1,306 @@
+"""MuJoCo lift-and-shake test (``isfgrasp.sim``): decomposition, model, physics, report.
+
+The physics tests grasp a cylinder (R 10 mm, 40 mm long, axis along object x, 1000 kg/m^3)
+with the built-in ``groove-r10`` gripper (R 10 mm groove along the finger width):
+
+- aligned: groove along the cylinder axis, hand above it; gravity pushes the cylinder
+  into the grooves' lower halves, so a small grip holds it;
+- crossed: groove across the cylinder (hand at its end, approach along the axis, groove
+  axis vertical); the cylinder touches the groove rims and only friction holds it, so the
+  minimum grip is W / (2 mu) per finger.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from isfgrasp.errors import GraspFileError, InputError, MissingExtraError, ObjectFormatError
+from isfgrasp.frames import make_pose, quaternion_xyzw_from_matrix
+
+mujoco = pytest.importorskip("mujoco")
+
+from isfgrasp.builtin import builtin_gripper_path  # noqa: E402
+from isfgrasp.gripper import Gripper, load_gripper  # noqa: E402
+from isfgrasp.sim import (  # noqa: E402
+    SimConfig,
+    build_model,
+    convex_fill,
+    decompose,
+    report_dict,
+    run_lift_test,
+    simulate_grasps,
+    write_sim_report,
+)
+from isfgrasp.sim.lift import setup_grasp  # noqa: E402
+from isfgrasp.sim.mjcf import link_parents  # noqa: E402
+
+RADIUS, LENGTH = 0.010, 0.040
+
+# ------------------------------------------------------------------------------ builders
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Decomposition and gripper-package cache for this module."""
+    return tmp_path_factory.mktemp("sim-cache")
+
+
+@pytest.fixture(scope="module")
+def groove(cache: Path) -> Gripper:
+    return load_gripper(builtin_gripper_path("groove-r10", cache_dir=cache / "grippers"))
+
+
+def cylinder() -> trimesh.Trimesh:
+    """R 10 mm x 40 mm cylinder centred at the origin, axis along x."""
+    mesh = trimesh.creation.cylinder(radius=RADIUS, height=LENGTH, sections=48)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    return mesh
+
+
+def groove_geometry(g: Gripper) -> tuple[float, float, float]:
+    """(groove axis x, inner face x, pad centre z) of finger 0 in its link frame."""
+    f = g.fingers[0]
+    p = f.patch.vertices
+    dz = p[:, 2] - f.centroid[2]
+    axis_x = float(np.median(p[:, 0] - np.sqrt(np.maximum(0.010**2 - dz**2, 0.0))))
+    return axis_x, float(p[:, 0].min()), float(f.centroid[2])
+
+
+def aligned_grasp(g: Gripper) -> tuple[np.ndarray, np.ndarray]:
+    """Hand above the cylinder, groove along its axis, grooves on its surface."""
+    axis_x, _, zc = groove_geometry(g)
+    R = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])  # hand y = object x, z = down
+    return make_pose(R, -R @ [0, 0, zc]), np.array([-axis_x])
+
+
+def crossed_grasp(g: Gripper) -> tuple[np.ndarray, np.ndarray]:
+    """Hand at the cylinder's end, groove across it, rims on its surface."""
+    _, face_x, zc = groove_geometry(g)
+    R = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])  # hand z = object x, y = up
+    return make_pose(R, -R @ [0, 0, zc]), np.array([RADIUS - face_x])
+
+
+def entry(rank: int, pose: np.ndarray, q: np.ndarray, g: Gripper) -> dict[str, object]:
+    return {"rank": rank, "pose": pose.tolist(), "position": pose[:3, 3].tolist(),
+            "quaternion_xyzw": quaternion_xyzw_from_matrix(pose).tolist(),
+            "joints": dict(zip(g.joint_names, q.tolist(), strict=True)), "width": 2 * q[0],
+            "fit_error_mm": 0.0, "coverage": {}, "collision_free": True, "cluster": 0,
+            "sample": rank}
+
+
+def grasps_doc(g: Gripper, object_path: Path, grasps: list[tuple[np.ndarray, np.ndarray]]
+               ) -> dict[str, object]:
+    return {"format": "isfgrasp.grasps/1",
+            "object": {"path": str(object_path), "scale": 1.0},
+            "gripper": {"name": g.name, "path": str(g.path), "builtin": None},
+            "grasps": [entry(i + 1, T, q, g) for i, (T, q) in enumerate(grasps)]}
+
+
+@pytest.fixture(scope="module")
+def cylinder_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("objects") / "cylinder.stl"
+    cylinder().export(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def model(groove: Gripper, cache: Path):  # type: ignore[no-untyped-def]
+    return build_model(groove, cylinder(), cache=str(cache))
+
+
+# ---------------------------------------------------------------------- import / extras
+
+
+def test_import_does_not_load_mujoco() -> None:
+    code = ("import sys, isfgrasp, isfgrasp.sim; isfgrasp.sim.SimConfig; "
+            "print('mujoco' in sys.modules, 'coacd' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_missing_mujoco_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    from isfgrasp.sim._deps import require_coacd, require_mujoco
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    monkeypatch.setitem(sys.modules, "coacd", None)
+    with pytest.raises(MissingExtraError, match=r"isfgrasp\[sim\]"):
+        require_mujoco()
+    with pytest.raises(MissingExtraError, match="coacd"):
+        require_coacd()
+
+
+# -------------------------------------------------------------------------- decomposition
+
+
+def test_groove_keeps_its_shape(groove: Gripper, cache: Path) -> None:
+    for f in groove.fingers:
+        mesh = groove.link_meshes[f.link]
+        hull = mesh.convex_hull
+        hull_fill = convex_fill(mesh, [(hull.vertices, hull.faces)], f.patch.vertices)
+        assert hull_fill > 0.5e-3  # the plain hull fills the 4 mm deep groove
+        dec = decompose(mesh, region_points=f.patch.vertices, cache=str(cache))
+        assert dec.passed and dec.fill_m <= 1e-4
+        assert len(dec.parts) > 1
+        again = decompose(mesh, region_points=f.patch.vertices, cache=str(cache))
+        assert len(again.parts) == len(dec.parts)
+        for (v1, f1), (v2, f2) in zip(dec.parts, again.parts, strict=True):
+            assert np.array_equal(v1, v2) and np.array_equal(f1, f2)
+
+
+def test_coacd_parts_are_cached(tmp_path: Path) -> None:
+    pytest.importorskip("coacd")
+    from isfgrasp.sim.decomposition import coacd_parts
+
+    solid = trimesh.creation.torus(0.02, 0.006, major_sections=24, minor_sections=12)
+    first = coacd_parts(solid, 0.05, folder=tmp_path)
+    assert first and list(tmp_path.glob("*.npz"))
+    second = coacd_parts(solid, 0.05, folder=tmp_path)
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(first, second, strict=True))
+
+
+# ---------------------------------------------------------------------------- the model
+
+
+def test_model_follows_the_kinematics(groove: Gripper, model) -> None:  # type: ignore[no-untyped-def]
+    assert link_parents(groove.table) == [-1, 0, 0]
+    m = model.model
+    assert m.neq == 2  # weld + one mimic equality
+    assert m.nu == 2  # one servo per finger joint
+    d = mujoco.MjData(m)
+    q = np.array([0.011])
+    d.qpos[model.base_qpos:model.base_qpos + 7] = (0, 0, 0, 1, 0, 0, 0)
+    d.qpos[model.joint_qpos] = model.joint_values(q)
+    mujoco.mj_kinematics(m, d)
+    for link, T in groove.link_poses(q).items():
+        b = model.link_body[link]
+        assert np.allclose(d.xpos[b], T[:3, 3], atol=1e-12)
+        assert np.allclose(d.xmat[b].reshape(3, 3), T[:3, :3], atol=1e-12)
+
+
+def test_three_finger_revolute_mimics_close(cache: Path) -> None:
+    """A revolute gripper with mimic joints closes on a cylinder along its approach axis."""
+    g = load_gripper(builtin_gripper_path("three-finger", cache_dir=cache / "grippers"))
+    mesh = trimesh.creation.cylinder(radius=0.0095, height=0.03, sections=48)
+    sm = build_model(g, mesh, cache=str(cache))
+    assert sm.model.nu == len(g.fingers)
+    cfg = SimConfig()
+    zc = float(g.contact_center(np.zeros(1))[2])
+    setup = setup_grasp(sm, make_pose(translation=[0, 0, -zc]), np.zeros(1), config=cfg)
+    assert np.all(setup.gain > 0)
+    from isfgrasp.sim.lift import run_trial
+
+    trial = run_trial(sm, setup, 5.0, config=cfg)
+    assert all(trial.fingers_touching), trial
+    assert trial.closing_motion_mm < 1.0
+
+
+# ------------------------------------------------------------------------------- physics
+
+
+@pytest.fixture(scope="module")
+def margins(groove: Gripper, model):  # type: ignore[no-untyped-def]
+    cfg = SimConfig()
+    return {name: run_lift_test(groove, cylinder(), *make(groove), config=cfg, model=model)
+            for name, make in (("aligned", aligned_grasp), ("crossed", crossed_grasp))}
+
+
+def test_aligned_and_crossed_hold_at_the_operating_force(margins) -> None:  # type: ignore[no-untyped-def]
+    for result in margins.values():
+        assert result.success, result
+        assert result.slip_mm < 1.0 and result.closing_motion_mm < 0.5
+        assert all(result.fingers_touching)
+
+
+def test_force_margin_tells_aligned_from_crossed(margins, model) -> None:  # type: ignore[no-untyped-def]
+    aligned, crossed = margins["aligned"].force_margin_n, margins["crossed"].force_margin_n
+    predicted = model.object_mass * 9.81 / (2 * SimConfig().friction)  # W / (2 mu)
+    assert aligned is not None and crossed is not None
+    assert aligned < 0.5 * crossed
+    assert abs(crossed - predicted) <= 0.2 * predicted, (crossed, predicted)
+
+
+def test_grasp_1cm_off_the_object_fails(groove: Gripper, model) -> None:  # type: ignore[no-untyped-def]
+    T, q = aligned_grasp(groove)
+    # slide the hand along the cylinder axis until its fingers are 1 cm past the end
+    off = T.copy()
+    off[0, 3] += LENGTH / 2 + 0.008 + 0.010
+    result = run_lift_test(groove, cylinder(), off, q, model=model, margin=False)
+    assert not result.success
+    assert result.force_margin_n is None
+    assert "no finger touches" in (result.reason or "")
+
+
+def test_grasp_in_collision_is_reported(groove: Gripper, model) -> None:  # type: ignore[no-untyped-def]
+    T, q = aligned_grasp(groove)
+    inside = T.copy()
+    inside[2, 3] -= 0.02  # palm 1 cm into the cylinder
+    result = run_lift_test(groove, cylinder(), inside, q, model=model)
+    assert not result.success and result.reason.startswith("in collision")
+
+
+def test_table_mode(groove: Gripper, cache: Path) -> None:
+    sm = build_model(groove, cylinder(), table=True, cache=str(cache))
+    T, q = aligned_grasp(groove)
+    ok = run_lift_test(groove, cylinder(), T, q, model=sm, table=True, margin=False)
+    assert ok.success, ok
+    below = make_pose(np.diag([1.0, -1.0, -1.0]) @ T[:3, :3], -T[:3, 3])  # from under
+    bad = run_lift_test(groove, cylinder(), below, q, model=sm, table=True, margin=False)
+    assert not bad.success and bad.reason.startswith("unreachable")
+
+
+# ------------------------------------------------------------------- grasps file, report
+
+
+def test_report_is_deterministic_and_bad_grasps_do_not_stop_it(
+        groove: Gripper, cylinder_file: Path, cache: Path, tmp_path: Path) -> None:
+    T, q = aligned_grasp(groove)
+    doc = grasps_doc(groove, cylinder_file, [(T, q), (T, np.array([0.5]))])
+    doc["grasps"][1]["joints"] = {"finger_joint": 0.5}  # outside the joint limits
+    runs = [simulate_grasps(doc, cache=str(cache), margin=False) for _ in range(2)]
+    first, second = (report_dict(r, timing=False) for r in runs)
+    assert first == second
+    assert [g["success"] for g in first["grasps"]] == [True, False]
+    assert "outside its limits" in first["grasps"][1]["reason"]
+    path = write_sim_report(runs[0], tmp_path / "report.json")
+    data = json.loads(path.read_text())
+    assert data["format"] == "isfgrasp.simreport/1"
+    keys = {"rank", "success", "force_margin_n", "slip_mm", "slip_deg", "closing_motion_mm",
+            "sim_time_s"}
+    assert keys <= set(data["grasps"][0]) and data["grasps"][1]["slip_mm"] is None
+
+
+def test_grasps_file_from_another_gripper(groove: Gripper, cylinder_file: Path,
+                                          tmp_path: Path) -> None:
+    T, q = aligned_grasp(groove)
+    doc = grasps_doc(groove, cylinder_file, [(T, q)])
+    doc["gripper"]["name"] = "other"
+    doc["grasps"][0]["joints"] = {"jaw": 0.01}
+    path = tmp_path / "grasps.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(GraspFileError, match=r"planned for gripper 'other' with joints \['jaw'\]"):
+        simulate_grasps(path, gripper=groove)
+
+
+def test_missing_object_mesh(groove: Gripper, tmp_path: Path) -> None:
+    T, q = aligned_grasp(groove)
+    doc = grasps_doc(groove, tmp_path / "gone.stl", [(T, q)])
+    with pytest.raises(ObjectFormatError, match="gone.stl.*does not exist"):
+        simulate_grasps(doc, gripper=groove)
+    with pytest.raises(ObjectFormatError, match="does not exist"):
+        simulate_grasps(doc, gripper=groove, object_path=tmp_path / "also-gone.stl")
+
+
+def test_bad_settings_raise() -> None:
+    with pytest.raises(InputError, match="grip_force"):
+        SimConfig(grip_force=-1.0).validate()
+    with pytest.raises(InputError, match="timestep"):
+        SimConfig(timestep=math.nan).validate()
