@@ -69,6 +69,9 @@ class PlanConfig:
         Camera position for orienting the normals of a point cloud.
     collision_spacing : float, metres
         Spacing of the dense mesh-surface samples tested against the link grids.
+    orientation_candidates : int
+        Random orientations drawn per sample; the one whose palm starts farthest outside
+        the object is used (1: the paper's single random orientation).
     finger_spacing : float or None, metres
         Finest spacing of the finger samples used by ISF (None: as loaded).
     """
@@ -77,7 +80,7 @@ class PlanConfig:
     clusters: int = 6
     gamma: float = 0.2
     seed: int = 0
-    fit: FitConfig = field(default_factory=lambda: FitConfig(penetration_weight=10.0))
+    fit: FitConfig = field(default_factory=lambda: FitConfig(penetration_weight=3.0))
     spacing: float = 0.0015
     clearance: float = 0.00025
     collision_tolerance: float = 0.0005
@@ -87,6 +90,7 @@ class PlanConfig:
     merge_angle_deg: float = 10.0
     viewpoint: tuple[float, float, float] | None = None
     collision_spacing: float = 0.0006
+    orientation_candidates: int = 4
     finger_spacing: float | None = 0.0012
 
     def validate(self) -> None:
@@ -260,6 +264,29 @@ class Planner:
                      stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
                      opp)
 
+    def _pick_start(self, scene: Scene, centre: Array, rotations: Array, contact_centre: Array,
+                    q0: Array) -> Array:
+        """Among random orientations, the start whose palm (the links that carry no
+        contact patch) lies farthest outside the object."""
+        poses = [start_pose(centre, R, contact_centre) for R in rotations]
+        if len(poses) == 1:
+            return poses[0]
+        col = scene.collider
+        geo = col.geometry
+        finger_slots = {int(np.flatnonzero(geo.links == f.link_index)[0])
+                        for f in self.gripper.fingers}
+        owner = geo.sample_link[col._guard]
+        palm = ~np.isin(owner, list(finger_slots))
+        if not palm.any():
+            return poses[0]
+        best, best_score = poses[0], -np.inf
+        for T in poses:
+            sd, _, _ = col.link_sample_distances(T, q0, guard=True)
+            score = float(sd[palm].min())
+            if score > best_score:
+                best, best_score = T, score
+        return best
+
     def plan(self, obj: ObjectData | Scene) -> PlanResult:
         """Run the guided sampling and rank the grasps."""
         cfg = self.config
@@ -268,7 +295,8 @@ class Planner:
         g = self.gripper
         t0 = time.perf_counter()
         rng = np.random.default_rng(cfg.seed)
-        rotations = random_rotations(rng, cfg.samples)
+        rotations = random_rotations(rng, cfg.samples * cfg.orientation_candidates)
+        rotations = rotations.reshape(cfg.samples, cfg.orientation_candidates, 3, 3)
         sampler = RegretSampler(scene.centres, gamma=cfg.gamma)
         q0 = np.array(g.initial, dtype=np.float64)
         centre0 = g.contact_center(q0)
@@ -276,7 +304,7 @@ class Planner:
         records: list[Grasp] = []
         for i in range(cfg.samples):
             k = sampler.choose()
-            start = start_pose(scene.centres[k], rotations[i], centre0)
+            start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
             grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
             err = grasp.fit.error if np.isfinite(grasp.fit.error) else fail_error
             sampler.update(k, min(err, fail_error), not grasp.collision_free)
