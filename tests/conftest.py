@@ -225,3 +225,136 @@ def benchmark_objects_dir() -> Path | None:
         if (candidate / "objects" / "objects.json").is_file():
             return candidate / "objects"
     return None
+
+
+# ------------------------------------------------------- fitting/collision scenes
+
+GROOVE_AXIS_Q = 0.008623
+"""``finger_joint`` of groove-y10 at which both groove axes lie on the line x = 0,
+z = 0.03 of the base frame (each groove axis is at x = -0.008623 in its finger frame)."""
+
+GROOVE_RADIUS = 0.010
+
+
+def groove_y10_file() -> Path | None:
+    shared = shared_dir()
+    if shared is None:
+        return None
+    return shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml"
+
+
+@pytest.fixture(scope="session")
+def groove_y10():
+    """The example gripper groove-y10, loaded once per session (skips when absent)."""
+    from isfgrasp.gripper import load_gripper
+
+    path = groove_y10_file()
+    if path is None:
+        pytest.skip("shared/grippers is not available")
+    return load_gripper(path)
+
+
+@pytest.fixture(scope="session")
+def three_finger_builtin(tmp_path_factory: pytest.TempPathFactory):
+    """The built-in revolute gripper ``three-finger`` (one actuated joint, mimics)."""
+    from isfgrasp.builtin import builtin_gripper_path
+    from isfgrasp.gripper import load_gripper
+
+    return load_gripper(builtin_gripper_path("three-finger",
+                                             cache_dir=tmp_path_factory.mktemp("builtin")))
+
+
+@pytest.fixture(scope="session")
+def three_finger_two_joints(tmp_path_factory: pytest.TempPathFactory):
+    """:func:`three_finger_urdf` (actuated ``spread`` continuous and ``close`` bounded)."""
+    from isfgrasp.gripper import gripper_from_urdf
+
+    fingers = [{"link": f"distal_{k}",
+                "contact_faces": {"normal": [-1.0, 0.0, 0.0], "max_angle_deg": 10.0}}
+               for k in range(3)]
+    return gripper_from_urdf(three_finger_urdf(tmp_path_factory.mktemp("three")), fingers)
+
+
+def corner_gripper_urdf(directory: Path) -> Path:
+    """A parallel jaw whose contact patches make the fit well posed in all 7 unknowns.
+
+    ``finger_left`` (prismatic ``finger_joint`` along base ``+x``, limits [0.004, 0.015])
+    is the box ``x in [q, q + 0.004], y in [-0.005, 0.005], z in [0.02, 0.04]``;
+    ``finger_right`` (mimic, multiplier -1) its mirror image in ``x = 0``. Each finger's
+    patch is three faces of its box meeting at a corner: the inner face (normal ``-+x``),
+    ``+y`` and ``+z``, so point-to-plane residuals pin translation, rotation and the joint
+    (the groove grippers leave sliding along the groove axis free).
+    """
+    links = [link_xml("palm", geometry_xml("box", xyz="0 0 -0.01", size="0.06 0.03 0.02")),
+             link_xml("finger_left", geometry_xml("box", xyz="0.002 0 0.03",
+                                                  size="0.004 0.01 0.02")),
+             link_xml("finger_right", geometry_xml("box", xyz="-0.002 0 0.03",
+                                                   size="0.004 0.01 0.02"))]
+    joints = [joint_xml("finger_joint", "prismatic", "palm", "finger_left", axis="1 0 0",
+                        limit=(0.004, 0.015)),
+              joint_xml("finger_right_joint", "prismatic", "palm", "finger_right",
+                        axis="1 0 0", limit=(-0.015, -0.004), mimic=("finger_joint", -1.0, 0.0))]
+    return write_urdf(directory / "corner.urdf", links, joints, name="corner")
+
+
+@pytest.fixture(scope="session")
+def corner_gripper(tmp_path_factory: pytest.TempPathFactory):
+    """The gripper of :func:`corner_gripper_urdf` (patch samples about 1 mm apart)."""
+    from isfgrasp.gripper import gripper_from_urdf
+
+    urdf = corner_gripper_urdf(tmp_path_factory.mktemp("corner"))
+    third = 1.0 / math.sqrt(3.0)
+    return gripper_from_urdf(urdf, [
+        {"link": "finger_left", "contact_faces": {"normal": [-third, third, third],
+                                                  "max_angle_deg": 60.0}},
+        {"link": "finger_right", "contact_faces": {"normal": [third, third, third],
+                                                   "max_angle_deg": 60.0}},
+    ])
+
+
+def cylinder_grasp_pose() -> np.ndarray:
+    """gripper2object putting groove-y10's groove axis (base line x = 0, z = 0.03, along
+    base y) on the object z axis, the axis of :func:`cylinder_mesh`."""
+    R = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return pose(R, -R @ np.array([0.0, 0.0, 0.03]))
+
+
+def cylinder_mesh(radius: float = GROOVE_RADIUS, height: float = 0.06) -> trimesh.Trimesh:
+    """A closed cylinder about the z axis, centred at the origin (256 sections: the
+    polygon is within 1 micrometre of the circle)."""
+    return trimesh.creation.cylinder(radius=radius, height=height, sections=256)
+
+
+@pytest.fixture(scope="session")
+def cylinder_scene():
+    """The cylinder r = 10 mm prepared for fitting: ``(mesh, prepared, index)``."""
+    from isfgrasp.fitting import index_object
+    from isfgrasp.objects import object_from_mesh, prepare_object
+
+    mesh = cylinder_mesh()
+    prepared = prepare_object(object_from_mesh(mesh))
+    index = index_object(prepared.points, prepared.normals)
+    return mesh, prepared, index
+
+
+def finger_clearances(gripper, gripper2object: np.ndarray, q: np.ndarray,
+                      mesh: trimesh.Trimesh, *, spacing: float = 0.0004,
+                      candidates: int = 150) -> np.ndarray:
+    """Per finger, the least signed distance (m, negative inside) of its whole link
+    surface to :func:`cylinder_mesh` ``mesh``: dense link samples; the ``candidates``
+    nearest by the analytic cylinder (which the 256-gon follows within 1 micrometre) are
+    measured exactly with trimesh's signed distance."""
+    out = []
+    posed = gripper.posed_meshes(gripper2object, q)
+    half_height = 0.5 * float(np.ptp(mesh.vertices[:, 2]))
+    radius = float(np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 1]).max())
+    for f in gripper.fingers:
+        link = posed[f.link]
+        pts, _ = trimesh.sample.sample_surface(link, int(link.area / spacing**2), seed=1)
+        close = pts[np.argsort(np.hypot(pts[:, 0], pts[:, 1]))[:candidates]]
+        assert np.all(np.abs(close[:, 2]) < half_height - 0.005)  # away from the caps
+        exact = -trimesh.proximity.signed_distance(mesh, close)  # trimesh: positive inside
+        np.testing.assert_allclose(exact, np.hypot(close[:, 0], close[:, 1]) - radius,
+                                   atol=1e-5)
+        out.append(float(exact.min()))
+    return np.array(out)

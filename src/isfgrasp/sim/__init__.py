@@ -31,7 +31,8 @@ _EXPORTS = {
     "SimReport": "report", "GraspSimResult": "report", "write_sim_report": "report",
     "report_dict": "report",
     "SimModel": "mjcf", "build_model": "mjcf",
-    "ConvexDecomposition": "decomposition", "decompose": "decomposition", "convex_fill": "decomposition",
+    "ConvexDecomposition": "decomposition", "decompose": "decomposition",
+    "convex_fill": "decomposition",
 }
 
 __all__ = sorted(_EXPORTS)
