@@ -79,7 +79,7 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
                      for f in g.fingers]
     near = collider.points_near(T, q, margin=0.01)
     best_worst = np.inf
-    for it in range(iterations):
+    for it in range(iterations + 1):  # the last round only measures the returned pose
         vals, args = collider.object_in_links(T, q, points=near)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
@@ -100,7 +100,7 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
             rhs.append(clearance - gap)
         b = np.array(rhs)
         worst = float(np.abs(b).max())
-        if worst < tolerance:
+        if worst < tolerance or it == iterations:
             break
         if it >= 3 and worst > 0.8 * best_worst:  # not converging: leave it to the checks
             break
