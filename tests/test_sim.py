@@ -150,6 +150,16 @@ def test_groove_keeps_its_shape(groove: Gripper, cache: Path) -> None:
         dec = decompose(mesh, region_points=f.patch.vertices, cache=str(cache))
         assert dec.passed and dec.fill_m <= 1e-4
         assert len(dec.parts) > 1
+        # exact cross-check: points on the parts near the patch, signed distance to the mesh
+        rng = np.random.default_rng(0)
+        points = []
+        for v, faces in dec.parts:
+            part = trimesh.Trimesh(v, faces, process=False)
+            p, _ = trimesh.sample.sample_surface(part, 4000, seed=int(rng.integers(1 << 30)))
+            near = np.linalg.norm(p[:, None] - f.patch.vertices[None], axis=2).min(1) < 2e-3
+            points.append(p[near][:100])
+        outside = -trimesh.proximity.signed_distance(mesh, np.vstack(points))  # > 0 outside
+        assert outside.max() <= 1e-4, outside.max()
         again = decompose(mesh, region_points=f.patch.vertices, cache=str(cache))
         assert len(again.parts) == len(dec.parts)
         for (v1, f1), (v2, f2) in zip(dec.parts, again.parts, strict=True):

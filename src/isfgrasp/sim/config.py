@@ -65,9 +65,8 @@ class SimConfig:
         One full sine period per axis (1.0).
     max_slip_mm, max_slip_deg : float
         A grasp holds if the object moved less than this relative to the hand between the
-        end of closing and the end of the test (5 mm, 15 degrees) and still touches it.
-    drop_distance : float, m
-        The test stops early once the object is this far from where it was (0.02).
+        end of closing and the end of the test (5 mm, 15 degrees) and still touches it;
+        the test stops as soon as either is exceeded.
     penetration_tol : float, m
         A start pose where the hand penetrates the object (or the table) deeper than this
         is reported as in collision (0.0005).
@@ -110,7 +109,6 @@ class SimConfig:
     shake_period: float = 1.0
     max_slip_mm: float = 5.0
     max_slip_deg: float = 15.0
-    drop_distance: float = 0.02
     penetration_tol: float = 0.0005
     table_drop: float = 0.001
     table_settle_time: float = 0.5

@@ -52,7 +52,7 @@ IntArray = NDArray[np.int64]
 #: leaves 0.07 mm with 9 parts; 0.01 gives 219 parts and takes minutes.
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.05, 0.02)
 
-_FORMAT_VERSION = 1  # bump when the decomposition or the cache layout changes
+_FORMAT_VERSION = 3  # bump when the decomposition or the cache layout changes
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,22 +137,40 @@ class _SurfaceProbe:
         self.tree = KDTree(self.samples)
 
     def heights(self, vertices: Array, faces: IntArray) -> tuple[Array, IntArray]:
-        """Height above the surface of points sampled on one part, and the face under each
-        (only points inside the region and within 1 mm of the surface)."""
+        """Height above the surface of points sampled on one part, and the face under each.
+
+        A point's height is the lowest over its 8 nearest surface samples of its offset
+        along the sample's normal, counting only trustworthy samples: within 1 cm, and
+        the point either below the sample's plane or roughly along its normal (not beside
+        a sharp edge). Only points inside the region count.
+        """
         if self.empty:
             return np.zeros(0), np.zeros(0, dtype=np.int64)
-        points, _ = _sample_faces(vertices, faces, np.arange(len(faces), dtype=np.int64),
-                                  self.spacing, self.rng)
+        face_ids = np.arange(len(faces), dtype=np.int64)
+        if self.region_tree is not None:
+            tri = vertices[faces]
+            longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+            d, _ = self.region_tree.query(np.ascontiguousarray(tri.mean(axis=1)))
+            face_ids = face_ids[d < self.radius + longest]
+        points, _ = _sample_faces(vertices, faces, face_ids, self.spacing, self.rng)
         points = np.vstack([points, vertices])
         if self.region_tree is not None:
             d, _ = self.region_tree.query(points)
             points = points[d < self.radius]
         if len(points) == 0:
             return np.zeros(0), np.zeros(0, dtype=np.int64)
-        dist, j = self.tree.query(points)
-        height = np.einsum("ij,ij->i", points - self.samples[j], self.normals[j])
-        near = dist < 1e-3
-        return height[near], self.sample_faces[j[near]]
+        k = min(8, len(self.samples))
+        dist, j = self.tree.query(points, k=k)
+        dist, j = dist.reshape(len(points), k), j.reshape(len(points), k).astype(np.int64)
+        height = np.einsum("ikj,ikj->ik", points[:, None, :] - self.samples[j], self.normals[j])
+        ok = (dist < 1e-2) & ((height <= 0.0) | (height >= 0.5 * dist))
+        # the lowest of the trustworthy heights over the nearest samples: a point on the
+        # true surface next to a concave edge is judged by a sample on its own face
+        height = np.where(ok, height, np.inf)
+        best = np.argmin(height, axis=1)
+        rows = np.arange(len(points))
+        keep = ok.any(axis=1)
+        return height[rows, best][keep], self.sample_faces[j[rows, best]][keep]
 
     def fill(self, part: tuple[Array, IntArray]) -> float:
         h, _ = self.heights(*part)
@@ -226,25 +244,33 @@ def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> N
     off = np.einsum("ij,ij->i", n, tri[:, 0])
     flip = n @ centre > off  # make the normals point out of the part
     n[flip], off[flip] = -n[flip], -off[flip]
-    return np.asarray(np.all(points @ n.T - off <= tol, axis=1))
+    inside = np.ones(len(points), dtype=bool)
+    for start in range(0, len(points), 8192):  # bounded memory
+        chunk = points[start:start + 8192]
+        inside[start:start + 8192] = np.all(chunk @ n.T - off <= tol, axis=1)
+    return inside
 
 
 def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill: float,
-            max_planes: int) -> list[tuple[Array, IntArray]]:
+            max_planes: int, *, depth: int = 3, budget: int = 256
+            ) -> list[tuple[Array, IntArray]]:
     """Replace every part that sticks out by more than ``max_fill`` with copies of it cut
-    to the back of original face planes it sticks out over.
+    to the back of original face planes it sticks out over, recursively.
 
-    Over a concave region the original surface bounds the hollow from outside, so a copy
-    cut behind one of its face planes never enters the hollow. The planes are chosen
-    greedily (set cover) until every original surface sample inside the part lies within
-    ``max_fill`` behind some plane, i.e. the copies together keep the surface to that
-    depth; at most ``max_planes`` per part.
+    Over a concave region that is one hollow (a groove, a V, an inner corner) the original
+    surface bounds the hollow from outside, so a copy cut behind one of its face planes
+    never enters the hollow. The planes are chosen greedily (set cover) until every
+    original surface sample inside the part lies within ``max_fill`` behind some plane,
+    i.e. the copies together keep the surface to that depth; at most ``max_planes`` per
+    part. A copy that still sticks out (another hollow) is cut again, ``depth`` levels
+    deep, while the result has at most ``budget`` parts.
     """
     out: list[tuple[Array, IntArray]] = []
     tol = max_fill
-    for part in parts:
+    for i, part in enumerate(parts):
         h, face = probe.heights(*part)
-        if not len(h) or h.max() <= max_fill:
+        room = budget - len(out) - (len(parts) - i - 1)
+        if not len(h) or h.max() <= max_fill or depth <= 0 or room < 2:
             out.append(part)
             continue
         # candidate planes: one per distinct plane of the faces the part sticks out over
@@ -259,7 +285,7 @@ def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill:
         covers = (samples @ normals.T - offsets) <= tol  # (samples, planes)
         chosen: list[int] = []
         left = np.ones(len(samples), dtype=bool)
-        while left.any() and len(chosen) < max_planes:
+        while left.any() and len(chosen) < min(max_planes, room):
             gain = covers[left].sum(axis=0)
             k = int(np.argmax(gain))
             if gain[k] == 0:
@@ -267,11 +293,15 @@ def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill:
             chosen.append(k)
             left &= ~covers[:, k]
         if left.any():
-            logger.info("cut part: %d of %d surface samples stay more than %.3f mm outside "
-                        "every cut copy", int(left.sum()), len(samples), tol * 1e3)
+            logger.debug("cut part: %d of %d surface samples stay more than %.3f mm outside "
+                         "every cut copy", int(left.sum()), len(samples), tol * 1e3)
         pieces = [p for p in (_clip(part, normals[k], float(offsets[k])) for k in sorted(chosen))
                   if p is not None]
-        out.extend(pieces or [part])  # never drop material without a replacement
+        if not pieces:  # never drop material without a replacement
+            out.append(part)
+            continue
+        out.extend(_refine(probe, pieces, max_fill, max_planes, depth=depth - 1,
+                           budget=room))
     return out
 
 
@@ -374,14 +404,16 @@ def decompose(
     max_fill: float = 1e-4,
     thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS,
     max_planes: int = 48,
+    max_cut_parts: int = 16,
     seed: int = 0,
     cache: bool | str | os.PathLike[str] = True,
 ) -> ConvexDecomposition:
     """Convex parts of ``mesh`` whose fill inside the region is at most ``max_fill``.
 
     Candidates, in order: the convex hull, then CoACD at each threshold; each one as it
-    is, then with its offending parts cut to the back of the face planes they stick out
-    over (at most ``max_planes`` per part, see :func:`_refine`). The first whose fill
+    is, then (if it has at most ``max_cut_parts`` parts) with its offending parts cut to
+    the back of the face planes they stick out over (at most ``max_planes`` per part, see
+    :func:`_refine`). The first whose fill
     passes wins, else the one with the least fill. A groove is usually done by the cut
     hull, without running CoACD.
 
@@ -397,6 +429,10 @@ def decompose(
         CoACD concavity thresholds to try, coarse to fine, after the plain hull.
     max_planes : int
         Most cuts per offending part.
+    max_cut_parts : int
+        Cut only candidates with at most this many parts (cutting is for a few hollows,
+        like a groove; on a many-part CoACD result of a complex object it rarely helps
+        and costs minutes).
     seed : int
         CoACD's and the sampling's seed.
     cache : bool or path
@@ -428,8 +464,8 @@ def decompose(
     path = None
     if folder is not None:
         region_hash = "all" if region is None else hashlib.sha256(region.tobytes()).hexdigest()
-        settings = (f"{max_fill!r};{thresholds!r};{max_planes};{seed};{region_hash};"
-                    f"v{_FORMAT_VERSION}")
+        settings = (f"{max_fill!r};{thresholds!r};{max_planes};{max_cut_parts};{seed};"
+                    f"{region_hash};v{_FORMAT_VERSION}")
         digest = hashlib.sha256(settings.encode()).hexdigest()[:16]
         path = folder / f"{_mesh_hash(mesh)}-result-{digest}.npz"
         cached = _load_result(path)
@@ -450,7 +486,7 @@ def decompose(
             continue
         method = "hull" if threshold is None else "coacd"
         dec = _result(probe, parts, method, threshold, max_fill)
-        if not dec.passed:
+        if not dec.passed and len(parts) <= max_cut_parts:
             tried.append(dec)
             dec = _result(probe, _refine(probe, parts, max_fill, max_planes), f"{method}+cut",
                           threshold, max_fill)

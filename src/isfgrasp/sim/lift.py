@@ -376,6 +376,7 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
               table: bool = False) -> TrialResult:
     """Simulate the protocol of the module docstring once, at grip force ``force`` (N)."""
     cfg = config
+    sm.check_config(cfg)
     wall = time.perf_counter()
     sim = _Sim(sm, setup, force, cfg)
     mj, m, d = sim.mj, sm.model, sim.data
@@ -424,8 +425,17 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
     lifted = T0.copy()
     lifted[2, 3] += cfg.lift_height
     pivot = np.zeros(3)
-    dropped = None
+    failed: str | None = None
     check_every = max(1, int(round(0.01 / dt)))
+    unstable = (mj.mjtWarning.mjWARN_BADQACC, mj.mjtWarning.mjWARN_BADQPOS,
+                mj.mjtWarning.mjWARN_BADQVEL)
+
+    def slip() -> tuple[float, float]:
+        com, R = sim.object_in_hand()
+        cos = (np.trace(R0.T @ R) - 1.0) / 2.0
+        return (float(np.linalg.norm(com - com0)) * 1e3,
+                math.degrees(math.acos(min(1.0, max(-1.0, cos)))))
+
     for name, duration in phases:
         n = int(round(duration / dt))
         if name.startswith("shake"):
@@ -443,30 +453,28 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
                 T = lifted if name == "hold" else T0
             sim.set_target(T)
             sim.step()
-            if i % check_every == 0:
-                com, _ = sim.object_in_hand()
-                if np.linalg.norm(com - com0) > cfg.drop_distance:
-                    dropped = name
+            if i % check_every == 0 or i == n:
+                if any(d.warning[w].number for w in unstable):
+                    return result(False, f"the simulation became unstable during "
+                                  f"{name.replace('_', ' ')}", closing=closing,
+                                  touching=touching)
+                mm, deg = slip()
+                if mm > cfg.max_slip_mm:  # decided: stop early
+                    failed = (f"slipped more than {cfg.max_slip_mm:g} mm in the hand during "
+                              f"{name.replace('_', ' ')}")
+                elif deg > cfg.max_slip_deg:
+                    failed = (f"rotated more than {cfg.max_slip_deg:g} deg in the hand during "
+                              f"{name.replace('_', ' ')}")
+                if failed:
                     break
-        if dropped:
+        if failed:
             break
-    com1, R1 = sim.object_in_hand()
-    slip_mm = float(np.linalg.norm(com1 - com0)) * 1e3
-    cos = (np.trace(R0.T @ R1) - 1.0) / 2.0
-    slip_deg = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
-    slips = (slip_mm, slip_deg)
-    if dropped:
-        return result(False, f"dropped during {dropped.replace('_', ' ')}", slips, closing,
-                      touching)
+    slips = slip()
+    if failed:
+        return result(False, failed, slips, closing, touching)
     touching_end, _, _ = sim.contacts()
     if not touching_end:
         return result(False, "the object no longer touches the hand", slips, closing, touching)
-    if slip_mm > cfg.max_slip_mm:
-        return result(False, f"slipped {slip_mm:.1f} mm (> {cfg.max_slip_mm} mm)", slips,
-                      closing, touching)
-    if slip_deg > cfg.max_slip_deg:
-        return result(False, f"rotated {slip_deg:.1f} deg in the hand (> {cfg.max_slip_deg} "
-                      "deg)", slips, closing, touching)
     return result(True, None, slips, closing, touching)
 
 

@@ -42,7 +42,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from .._kinematics import JOINT_FIXED, JOINT_PRISMATIC, KinematicTable
-from ..errors import GripperFormatError
+from ..errors import GripperFormatError, InputError
 from ..frames import quaternion_xyzw_from_matrix
 from ._deps import require_mujoco
 from .config import SimConfig
@@ -57,6 +57,10 @@ logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+# SimConfig fields compiled into the model
+_BAKED = ("friction", "torsional_friction", "density", "object_mass", "link_density",
+          "timestep", "solref", "solimp", "max_fill", "max_fill_other")
 
 # collision bits: hand, object, table
 _HAND, _OBJECT, _TABLE = 1, 2, 4
@@ -98,6 +102,8 @@ class SimModel:
     hand_geom_mask, object_geom_mask : (ngeom,) bool
     decompositions : dict of str to ConvexDecomposition
         Per link name, and ``"object"``.
+    config : SimConfig
+        The settings it was built with (friction, contact, step, masses are baked in).
     """
 
     model: Any
@@ -125,6 +131,17 @@ class SimModel:
     hand_geom_mask: NDArray[np.bool_]
     object_geom_mask: NDArray[np.bool_]
     decompositions: dict[str, ConvexDecomposition]
+    config: SimConfig
+
+    def check_config(self, config: SimConfig) -> None:
+        """Raise InputError if ``config`` differs from the build settings in a field that
+        is baked into the model."""
+        for name in _BAKED:
+            if getattr(config, name) != getattr(self.config, name):
+                raise InputError(
+                    f"the model was built with {name} = {getattr(self.config, name)!r}, the "
+                    f"config asks for {getattr(config, name)!r}.",
+                    fix="build the model with the same SimConfig (build_model(config=...)).")
 
     def joint_values(self, q: ArrayLike) -> Array:
         """``(n,)`` value of every hand joint at actuated values ``q`` (k,)."""
@@ -410,5 +427,5 @@ def build_model(
         finger_bodies=tuple(link_body[f.link] for f in gripper.fingers),
         hand_geom_mask=np.isin(geom_body, sorted(hand_bodies)),
         object_geom_mask=geom_body == objb,
-        decompositions=decs,
+        decompositions=decs, config=cfg,
     )

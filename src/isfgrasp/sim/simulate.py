@@ -11,6 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import trimesh
+from pykdtree.kdtree import KDTree
 
 from ..errors import GraspFileError, InputError, ObjectFormatError
 from ..frames import transform_points
@@ -22,7 +24,7 @@ from .report import GraspSimResult, SimReport
 if TYPE_CHECKING:
     from ..gripper import Gripper
 
-__all__ = ["simulate_grasps", "resolve_gripper"]
+__all__ = ["simulate_grasps", "resolve_gripper", "contact_region"]
 
 logger = logging.getLogger(__name__)
 
@@ -99,6 +101,26 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
         raise GraspFileError(f"object scale must be a positive number, got {scale!r}.",
                              path=source, field="object.scale", fix="pass --scale S.")
     return path, float(scale)
+
+
+def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
+                   qs: list[np.ndarray], *, distance: float = 1.5e-3,
+                   spacing: float = 5e-4) -> np.ndarray | None:
+    """Object surface points (object frame) within ``distance`` of a finger patch at one
+    of the planned grasps: where the object's decomposition must keep its shape. None
+    when no grasp touches the object."""
+    count = int(min(200_000, max(1000, mesh.area / spacing**2)))
+    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+    surface = np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
+    near = np.zeros(len(surface), dtype=bool)
+    for T, q in zip(poses, qs, strict=True):
+        try:
+            pads = [transform_points(T, p) for p, _ in gripper.finger_points(q)]
+        except (InputError, ValueError):
+            continue
+        d, _ = KDTree(np.vstack(pads)).query(surface)
+        near |= d < distance
+    return surface[near] if near.any() else None
 
 
 def _failed(reason: str, n_fingers: int) -> LiftResult:
@@ -220,19 +242,17 @@ def simulate_grasps(
         raise ObjectFormatError("the simulation needs a mesh, this file is a point cloud.",
                                 path=path, fix="pass a mesh of the object (--object).")
 
-    # where the object's decomposition must keep its shape: the planned contacts
-    region = []
+    poses, qs = [], []
     for e in entries:
         try:
-            T = np.asarray(e["pose"], dtype=np.float64)
-            q = np.array([float(e["joints"][n]) for n in g.joint_names])
-            for pts, _ in g.finger_points(q):
-                region.append(transform_points(T, pts))
-        except (KeyError, TypeError, ValueError, InputError):
+            poses.append(np.asarray(e["pose"], dtype=np.float64).reshape(4, 4))
+            qs.append(np.array([float(e["joints"][n]) for n in g.joint_names]))
+        except (KeyError, TypeError, ValueError):
             continue
     t_model = time.perf_counter()
+    region = contact_region(g, obj.mesh, poses, qs)
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
-                     object_region=np.vstack(region) if region else None)
+                     object_region=region)
     object2world = settle_on_table(sm, config=cfg) if table else None
     model_s = time.perf_counter() - t_model
     for name, dec in sm.decompositions.items():
