@@ -114,10 +114,6 @@ def test_kmeans_centres_are_deterministic_means_of_clusters(seed: int) -> None:
     assert d.max() < 0.001
 
 
-@pytest.mark.xfail(reason="BUG: sampling.kmeans_centres runs scipy kmeans2 for its default 10 "
-                   "Lloyd iterations without a convergence test; on object surface samples "
-                   "the returned centres are up to ~1 mm off the means of their clusters",
-                   strict=True)
 @pytest.mark.parametrize("seed", [0, 2])
 def test_kmeans_centres_on_object_samples_are_means_of_clusters(seed: int) -> None:
     """The planner's use: 6 centres of a box's surface samples."""

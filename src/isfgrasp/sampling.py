@@ -33,7 +33,8 @@ def kmeans_centres(points: Array, k: int, *, seed: int | np.random.Generator = 0
         raise InputError(f"cannot make {k} clusters from {len(p)} points",
                          field="clusters", fix="use 1 <= clusters <= number of object points")
     rng = np.random.default_rng(seed)
-    centres, labels = kmeans2(p, k, minit="++", seed=rng)
+    # iterate to the fixed point: each centre is the mean of its cluster
+    centres, labels = kmeans2(p, k, iter=300, minit="++", seed=rng)
     # an empty cluster keeps its seed, which may lie off the surface: move it to a point
     for j in range(k):
         if not np.any(labels == j):
