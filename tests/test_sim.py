@@ -202,6 +202,18 @@ def test_three_finger_revolute_mimics_close(cache: Path) -> None:
     mesh = trimesh.creation.cylinder(radius=0.0095, height=0.03, sections=48)
     sm = build_model(g, mesh, cache=str(cache))
     assert sm.model.nu == len(g.fingers)
+    # rotated hinge frames and mimic multipliers: MuJoCo's kinematics = the table's
+    m, d = sm.model, mujoco.MjData(sm.model)
+    q = np.array([0.6 * g.upper[0]])
+    d.qpos[sm.base_qpos:sm.base_qpos + 7] = (0, 0, 0, 1, 0, 0, 0)
+    d.qpos[sm.joint_qpos] = sm.joint_values(q)
+    mujoco.mj_forward(m, d)  # runs the equality constraints too: they must be satisfied
+    equality = d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]
+    assert len(equality) == 6 + 2 and np.allclose(equality, 0, atol=1e-12)  # weld + 2 mimics
+    for link, T in g.link_poses(q).items():
+        b = sm.link_body[link]
+        assert np.allclose(d.xpos[b], T[:3, 3], atol=1e-12)
+        assert np.allclose(d.xmat[b].reshape(3, 3), T[:3, :3], atol=1e-12)
     cfg = SimConfig()
     zc = float(g.contact_center(np.zeros(1))[2])
     setup = setup_grasp(sm, make_pose(translation=[0, 0, -zc]), np.zeros(1), config=cfg)
@@ -314,3 +326,21 @@ def test_bad_settings_raise() -> None:
         SimConfig(grip_force=-1.0).validate()
     with pytest.raises(InputError, match="timestep"):
         SimConfig(timestep=math.nan).validate()
+
+
+def test_cli_simulate(groove: Gripper, cylinder_file: Path, cache: Path, tmp_path: Path,
+                      monkeypatch: pytest.MonkeyPatch,
+                      capsys: pytest.CaptureFixture[str]) -> None:
+    from isfgrasp.cli import main
+
+    monkeypatch.setenv("ISFGRASP_CACHE", str(cache))
+    T, q = crossed_grasp(groove)
+    grasps = tmp_path / "grasps.json"
+    grasps.write_text(json.dumps(grasps_doc(groove, cylinder_file, [(T, q)])))
+    out = tmp_path / "report.json"
+    assert main(["simulate", str(grasps), "--top", "1", "-o", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["format"] == "isfgrasp.simreport/1" and report["grasps"][0]["success"]
+    assert "1 of 1 grasps hold" in capsys.readouterr().err
+    missing = tmp_path / "nothing.json"
+    assert main(["simulate", str(missing)]) == 2
