@@ -405,19 +405,22 @@ class Collider:
         self._kin = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
                      t.chain_start)
         geo = self.geometry
-        self._guard = np.concatenate([
+        self.guard_rows = np.concatenate([
             np.flatnonzero(geo.sample_link == i)[
                 np.linspace(0, np.count_nonzero(geo.sample_link == i) - 1, 256).astype(np.int64)]
             for i in range(len(geo.links))])
 
-    def link_sample_distances(self, gripper2object: Array, q: Array, *,
-                              guard: bool = False) -> tuple[Array, Array, NDArray[np.int64]]:
-        """Per link sample (or per guard sample, a spread subset of 256 per link): signed
-        distance to the object, distance to the nearest object sample (the signed value is
-        trusted below ``NEAR``), and that sample's index."""
+    def link_sample_distances(self, gripper2object: Array, q: Array, *, guard: bool = False,
+                              rows: NDArray[np.int64] | None = None,
+                              ) -> tuple[Array, Array, NDArray[np.int64]]:
+        """Per link sample (or per guard sample, a spread subset of 256 per link, or the
+        samples ``rows``): signed distance to the object, distance to the nearest object
+        sample (the signed value is trusted below ``NEAR``), and that sample's index."""
         geo = self.geometry
-        samples = geo.samples[self._guard] if guard else geo.samples
-        owner = geo.sample_link[self._guard] if guard else geo.sample_link
+        if rows is None and guard:
+            rows = self.guard_rows
+        samples = geo.samples if rows is None else geo.samples[rows]
+        owner = geo.sample_link if rows is None else geo.sample_link[rows]
         sd = np.empty(len(samples))
         d = np.empty(len(samples))
         nn = np.empty(len(samples), dtype=np.int64)
@@ -490,15 +493,15 @@ class Collider:
         i_worst = int(np.argmin(per_link))
         depth = max(0.0, -float(per_link[i_worst]))
         if self._object is not None:
+            if depth > self.tolerance:  # object points inside a link: no need to ask fcl
+                return CollisionReport(True, depth, geo.names[i_worst])
             hits = self.fcl_links(gripper2object, q)
             if hits:
                 return CollisionReport(True, depth, hits[0])
-            if depth > self.tolerance:  # a piece of the object wholly inside a link
-                return CollisionReport(True, depth, geo.names[i_worst])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at
             # the link sample nearest the object surface tells which.
             sd, d, _ = self.link_sample_distances(gripper2object, q, guard=True)
-            owner = geo.sample_link[self._guard]
+            owner = geo.sample_link[self.guard_rows]
             for i in range(len(geo.links)):
                 idx = np.flatnonzero(owner == i)
                 j = idx[int(np.argmin(d[idx]))]

@@ -273,16 +273,16 @@ class Planner:
             return poses[0]
         col = scene.collider
         geo = col.geometry
-        finger_slots = {int(np.flatnonzero(geo.links == f.link_index)[0])
-                        for f in self.gripper.fingers}
-        owner = geo.sample_link[col._guard]
-        palm = ~np.isin(owner, list(finger_slots))
-        if not palm.any():
+        finger_slots = [int(np.flatnonzero(geo.links == f.link_index)[0])
+                        for f in self.gripper.fingers]
+        guard = col.guard_rows
+        palm = guard[~np.isin(geo.sample_link[guard], finger_slots)]
+        if not len(palm):
             return poses[0]
         best, best_score = poses[0], -np.inf
         for T in poses:
-            sd, _, _ = col.link_sample_distances(T, q0, guard=True)
-            score = float(sd[palm].min())
+            sd, _, _ = col.link_sample_distances(T, q0, rows=palm)
+            score = float(sd.min())
             if score > best_score:
                 best, best_score = T, score
         return best
