@@ -39,8 +39,8 @@ from isfgrasp.sim import (  # noqa: E402
     simulate_grasps,
     write_sim_report,
 )
-from isfgrasp.sim.lift import setup_grasp  # noqa: E402
 from isfgrasp.sim.mjcf import link_parents  # noqa: E402
+from isfgrasp.sim.trial import run_trial, setup_grasp  # noqa: E402
 
 RADIUS, LENGTH = 0.010, 0.040
 
@@ -218,8 +218,6 @@ def test_three_finger_revolute_mimics_close(cache: Path) -> None:
     zc = float(g.contact_center(np.zeros(1))[2])
     setup = setup_grasp(sm, make_pose(translation=[0, 0, -zc]), np.zeros(1), config=cfg)
     assert np.all(setup.gain > 0)
-    from isfgrasp.sim.lift import run_trial
-
     trial = run_trial(sm, setup, 5.0, config=cfg)
     assert all(trial.fingers_touching), trial
     assert trial.closing_motion_mm < 1.0

@@ -6,7 +6,8 @@ run, not on import. Modules:
 
 - :mod:`~isfgrasp.sim.decomposition`: convex decomposition with the groove-fill check, cached.
 - :mod:`~isfgrasp.sim.mjcf`: the MuJoCo model of a gripper and an object.
-- :mod:`~isfgrasp.sim.lift`: one lift-and-shake test and the force-margin bisection.
+- :mod:`~isfgrasp.sim.trial`: one lift-and-shake trial at one grip force.
+- :mod:`~isfgrasp.sim.lift`: the test of one grasp and its force margin by bisection.
 - :mod:`~isfgrasp.sim.simulate`: every grasp of a grasps file.
 - :mod:`~isfgrasp.sim.report`: the ``isfgrasp.simreport/1`` JSON report.
 
@@ -24,9 +25,9 @@ from typing import Any
 
 _EXPORTS = {
     "simulate_grasps": "simulate", "resolve_gripper": "simulate",
-    "run_lift_test": "lift", "lift_test": "lift", "setup_grasp": "lift", "run_trial": "lift",
-    "force_margin": "lift", "settle_on_table": "lift", "LiftResult": "lift",
-    "TrialResult": "lift", "GraspSetup": "lift",
+    "run_lift_test": "lift", "lift_test": "lift", "force_margin": "lift", "LiftResult": "lift",
+    "setup_grasp": "trial", "run_trial": "trial", "settle_on_table": "trial",
+    "TrialResult": "trial", "GraspSetup": "trial",
     "SimConfig": "config",
     "SimReport": "report", "GraspSimResult": "report", "write_sim_report": "report",
     "report_dict": "report",

@@ -17,9 +17,10 @@ from pykdtree.kdtree import KDTree
 from ..errors import GraspFileError, InputError, ObjectFormatError
 from ..frames import transform_points
 from .config import SimConfig
-from .lift import LiftResult, lift_test, settle_on_table, setup_grasp
+from .lift import LiftResult, lift_test
 from .mjcf import build_model
 from .report import GraspSimResult, SimReport
+from .trial import settle_on_table, setup_grasp
 
 if TYPE_CHECKING:
     from ..gripper import Gripper
