@@ -360,7 +360,7 @@ def ipfo(  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def correspond(  # type: ignore[no-untyped-def]
-    pw, npw, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, max_dist,
+    pw, npw, g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, max_dist,
     normal_cos, owner, keep, target
 ):
     """Nearest neighbours with outlier and duplicate rejection.
@@ -374,7 +374,7 @@ def correspond(  # type: ignore[no-untyped-def]
     dist = np.empty(n)
     md2 = max_dist * max_dist
     for s in range(n):
-        b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, obj_p, pw[s, 0],
+        b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, pw[s, 0],
                             pw[s, 1], pw[s, 2])
         target[s] = b
         dist[s] = d2
@@ -406,8 +406,8 @@ def correspond(  # type: ignore[no-untyped-def]
 def isf(  # type: ignore[no-untyped-def]
     T, q, lower, upper, origins, axes, types, act, mult, off, cstart, flink, fp, fn,
     rows_finger, level_rows, level_start, obj_p, obj_n, g_origin, g_cell, g_shape, g_start,
-    g_index, n_levels, I0, eps0, alpha, pen_weight, delta_e, outlier0, normal_cos, ipfo_max,
-    min_pairs, hist
+    g_index, g_cdist, n_levels, I0, eps0, alpha, pen_weight, delta_e, outlier0, normal_cos,
+    ipfo_max, min_pairs, hist
 ):
     """ISF (paper Alg. 2) with the multi-resolution pyramid.
 
@@ -446,8 +446,8 @@ def isf(  # type: ignore[no-untyped-def]
         while (eta < 1.0 - eps_l or eta > 1.0 + eps_l) and it < I_l:
             it += 1
             e_sp = e_s
-            kept = correspond(P, N, g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
-                              max_dist, normal_cos, owner, keep, target)
+            kept = correspond(P, N, g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p,
+                              obj_n, max_dist, normal_cos, owner, keep, target)
             if kept < min_pairs:
                 ok = False
                 break

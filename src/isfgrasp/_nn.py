@@ -36,16 +36,17 @@ class CandidateGrid:
     cell: float  # cell edge length, metres
     shape: NDArray[np.int64]  # (3,) cells per axis
     start: NDArray[np.int64]  # (n_cells + 1,) CSR offsets into ``index``
-    index: NDArray[np.int64]  # candidate sample indices
+    index: NDArray[np.int64]  # candidate sample indices, per cell by distance to its centre
     band: float  # distance from the surface within which queries are exact
+    centre_dist: Array  # distance of each candidate to its cell's centre
 
     def query(self, points: Array, samples: Array) -> tuple[NDArray[np.int64], Array]:
         """Nearest sample index and distance for ``points`` (n, 3)."""
         p = np.ascontiguousarray(points, dtype=np.float64)
         idx = np.empty(len(p), dtype=np.int64)
         dist = np.empty(len(p))
-        grid_query(self.origin, self.cell, self.shape, self.start, self.index, samples, p, idx,
-                   dist)
+        grid_query(self.origin, self.cell, self.shape, self.start, self.index, self.centre_dist,
+                   samples, p, idx, dist)
         return idx, dist
 
 
@@ -109,14 +110,21 @@ def build_candidate_grid(
             np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
         )
         index[pos] = flat
-    return CandidateGrid(lo, float(cell), shape, start, index, float(band))
+    # sort each cell's list by distance to the cell centre, so a query can stop early
+    cell_of = np.repeat(np.arange(len(centres)), counts)
+    dist = np.linalg.norm(samples[index] - centres[cell_of], axis=1)
+    order = np.lexsort((dist, cell_of))
+    return CandidateGrid(lo, float(cell), shape, start, index[order], float(band),
+                         np.ascontiguousarray(dist[order]))
 
 
 @numba.njit(cache=True, inline="always")
-def nearest_one(  # type: ignore[no-untyped-def]
-    origin, cell, shape, start, index, samples, x, y, z
-):
-    """Index of and squared distance to the nearest sample of point (x, y, z)."""
+def nearest_one(origin, cell, shape, start, index, cdist, samples, x, y, z):  # type: ignore[no-untyped-def]
+    """Index of and squared distance to the nearest sample of point (x, y, z).
+
+    Candidates come sorted by their distance ``cdist`` to the cell centre ``c``; since
+    ``|x - p| >= cdist(p) - |x - c|``, the scan stops once that bound exceeds the best.
+    """
     i = int(np.floor((x - origin[0]) / cell))
     j = int(np.floor((y - origin[1]) / cell))
     k = int(np.floor((z - origin[2]) / cell))
@@ -124,9 +132,16 @@ def nearest_one(  # type: ignore[no-untyped-def]
     j = min(max(j, 0), shape[1] - 1)
     k = min(max(k, 0), shape[2] - 1)
     c = (i * shape[1] + j) * shape[2] + k
+    cx = origin[0] + (i + 0.5) * cell - x
+    cy = origin[1] + (j + 0.5) * cell - y
+    cz = origin[2] + (k + 0.5) * cell - z
+    rx = np.sqrt(cx * cx + cy * cy + cz * cz)
     best = -1
     best_d = np.inf
     for s in range(start[c], start[c + 1]):
+        lb = cdist[s] - rx
+        if lb > 0.0 and lb * lb > best_d:
+            break
         q = index[s]
         dx = samples[q, 0] - x
         dy = samples[q, 1] - y
@@ -139,11 +154,9 @@ def nearest_one(  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def grid_query(  # type: ignore[no-untyped-def]
-    origin, cell, shape, start, index, samples, pts, out_idx, out_dist
-):
+def grid_query(origin, cell, shape, start, index, cdist, samples, pts, out_idx, out_dist):  # type: ignore[no-untyped-def]
     for n in range(pts.shape[0]):
-        b, d = nearest_one(origin, cell, shape, start, index, samples, pts[n, 0], pts[n, 1],
-                           pts[n, 2])
+        b, d = nearest_one(origin, cell, shape, start, index, cdist, samples, pts[n, 0],
+                           pts[n, 1], pts[n, 2])
         out_idx[n] = b
         out_dist[n] = np.sqrt(d)

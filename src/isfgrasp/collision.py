@@ -206,14 +206,14 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
 
 @numba.njit(cache=True)
 def _signed_distance(  # type: ignore[no-untyped-def]
-    g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, x, y, z
+    g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, x, y, z
 ):
     """(signed distance, distance to the nearest sample, nearest sample) of one point.
 
     Each object sample stands for a disc ("surfel") of radius ``rho`` in its tangent
     plane; the distance is to that disc, signed by the side of the plane.
     """
-    b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, obj_p, x, y, z)
+    b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, x, y, z)
     dx = x - obj_p[b, 0]
     dy = y - obj_p[b, 1]
     dz = z - obj_p[b, 2]
@@ -228,7 +228,7 @@ def _signed_distance(  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def link_samples_sd(  # type: ignore[no-untyped-def]
     T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin,
-    g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, out_sd, out_d, out_nn
+    g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, out_sd, out_d, out_nn
 ):
     """Signed distance to the object of every link sample at pose ``T``, joints ``q``,
     with the distance to the nearest object sample and its index."""
@@ -241,7 +241,8 @@ def link_samples_sd(  # type: ignore[no-untyped-def]
         x = M[0, 0] * samples[s, 0] + M[0, 1] * samples[s, 1] + M[0, 2] * samples[s, 2] + M[0, 3]
         y = M[1, 0] * samples[s, 0] + M[1, 1] * samples[s, 1] + M[1, 2] * samples[s, 2] + M[1, 3]
         z = M[2, 0] * samples[s, 0] + M[2, 1] * samples[s, 1] + M[2, 2] * samples[s, 2] + M[2, 3]
-        sd, d, b = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
+        sd, d, b = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, g_cdist,
+                                    obj_p, obj_n,
                                     rho, x, y, z)
         out_sd[s] = sd
         out_d[s] = d
@@ -359,17 +360,19 @@ def object_signed_distance(index: ObjectIndex, points: Array) -> Array:
     g = index.grid
     p = np.ascontiguousarray(points, np.float64)
     out = np.empty(len(p))
-    _sd_many(g.origin, g.cell, g.shape, g.start, g.index, index.points, index.normals,
+    _sd_many(g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist, index.points,
+             index.normals,
              index.surfel_radius, p, out)
     return out
 
 
 @numba.njit(cache=True)
 def _sd_many(  # type: ignore[no-untyped-def]
-    g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n, rho, p, out
+    g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, p, out
 ):
     for s in range(p.shape[0]):
-        out[s] = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, obj_p, obj_n,
+        out[s] = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, g_cdist,
+                                  obj_p, obj_n,
                                   rho, p[s, 0], p[s, 1], p[s, 2])[0]
 
 
@@ -428,7 +431,7 @@ class Collider:
         link_samples_sd(np.ascontiguousarray(gripper2object, np.float64),
                         np.ascontiguousarray(q, np.float64), *self._kin, geo.links,
                         np.ascontiguousarray(samples), np.ascontiguousarray(owner),
-                        g.origin, g.cell, g.shape, g.start, g.index,
+                        g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
                         self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
                         nn)
         return sd, d, nn

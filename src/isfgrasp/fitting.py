@@ -321,7 +321,7 @@ def correspond(index: ObjectIndex, gripper: Gripper, fingers: FingerSet, gripper
     keep = np.zeros(len(rows), dtype=np.bool_)
     target = np.zeros(len(rows), dtype=np.int64)
     g = index.grid
-    K.correspond(pw, npw, g.origin, g.cell, g.shape, g.start, g.index, index.points,
+    K.correspond(pw, npw, g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist, index.points,
                  index.normals, float(max_distance), float(normal_cos), owner, keep, target)
     t = target[keep]
     return Correspondences(rows[keep], sel[keep, 1], t, index.points[t], index.normals[t])
@@ -400,7 +400,7 @@ def isf(index: ObjectIndex, gripper: Gripper, fingers: FingerSet, gripper2object
         gripper.table.lower, gripper.table.upper, *_kin(gripper), fingers.finger_links,
         fingers.points, fingers.normals, fingers.finger_of_row, fingers.level_rows,
         fingers.level_start, index.points, index.normals, g.origin, g.cell, g.shape, g.start,
-        g.index, cfg.levels, cfg.max_iterations, cfg.tolerance, cfg.alpha,
+        g.index, g.centre_dist, cfg.levels, cfg.max_iterations, cfg.tolerance, cfg.alpha,
         cfg.penetration_weight, cfg.delta_e, cfg.outlier_distance, cfg.normal_cos,
         cfg.ipfo_max_iterations, cfg.min_pairs, hist)
     h = hist[:nh].copy()

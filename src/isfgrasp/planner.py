@@ -80,7 +80,7 @@ class PlanConfig:
     clusters: int = 6
     gamma: float = 0.2
     seed: int = 0
-    fit: FitConfig = field(default_factory=lambda: FitConfig(penetration_weight=3.0))
+    fit: FitConfig = field(default_factory=lambda: FitConfig(penetration_weight=10.0))
     spacing: float = 0.0015
     clearance: float = 0.00025
     collision_tolerance: float = 0.0005
