@@ -60,7 +60,8 @@ def groove(cache: Path) -> Gripper:
 
 def cylinder() -> trimesh.Trimesh:
     """R 10 mm x 40 mm cylinder centred at the origin, axis along x."""
-    mesh = trimesh.creation.cylinder(radius=RADIUS, height=LENGTH, sections=48)
+    # 50 sections: a facet, not an edge, faces the groove rims at y = +-R
+    mesh = trimesh.creation.cylinder(radius=RADIUS, height=LENGTH, sections=50)
     mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
     return mesh
 
