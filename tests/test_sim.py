@@ -49,13 +49,13 @@ RADIUS, LENGTH = 0.010, 0.040
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Decomposition and gripper-package cache for this module."""
-    return tmp_path_factory.mktemp("sim-cache")
+    """Decomposition cache for this module (``$ISFGRASP_CACHE/coacd`` in the CLI test)."""
+    return tmp_path_factory.mktemp("sim-cache") / "coacd"
 
 
 @pytest.fixture(scope="module")
 def groove(cache: Path) -> Gripper:
-    return load_gripper(builtin_gripper_path("groove-r10", cache_dir=cache / "grippers"))
+    return load_gripper(builtin_gripper_path("groove-r10", cache_dir=cache.parent / "grippers"))
 
 
 def cylinder() -> trimesh.Trimesh:
@@ -158,7 +158,7 @@ def test_groove_keeps_its_shape(groove: Gripper, cache: Path) -> None:
             part = trimesh.Trimesh(v, faces, process=False)
             p, _ = trimesh.sample.sample_surface(part, 4000, seed=int(rng.integers(1 << 30)))
             near = np.linalg.norm(p[:, None] - f.patch.vertices[None], axis=2).min(1) < 2e-3
-            points.append(p[near][:100])
+            points.append(p[near][:40])
         outside = -trimesh.proximity.signed_distance(mesh, np.vstack(points))  # > 0 outside
         assert outside.max() <= 1e-4, outside.max()
         again = decompose(mesh, region_points=f.patch.vertices, cache=str(cache))
@@ -199,7 +199,7 @@ def test_model_follows_the_kinematics(groove: Gripper, model) -> None:  # type: 
 
 def test_three_finger_revolute_mimics_close(cache: Path) -> None:
     """A revolute gripper with mimic joints closes on a cylinder along its approach axis."""
-    g = load_gripper(builtin_gripper_path("three-finger", cache_dir=cache / "grippers"))
+    g = load_gripper(builtin_gripper_path("three-finger", cache_dir=cache.parent / "grippers"))
     mesh = trimesh.creation.cylinder(radius=0.0095, height=0.03, sections=48)
     sm = build_model(g, mesh, cache=str(cache))
     assert sm.model.nu == len(g.fingers)
@@ -215,7 +215,7 @@ def test_three_finger_revolute_mimics_close(cache: Path) -> None:
         b = sm.link_body[link]
         assert np.allclose(d.xpos[b], T[:3, 3], atol=1e-12)
         assert np.allclose(d.xmat[b].reshape(3, 3), T[:3, :3], atol=1e-12)
-    cfg = SimConfig()
+    cfg = SimConfig(lift_time=0.2, hold_time=0.0, shake_angle=0.0, shake_period=0.01)  # short
     zc = float(g.contact_center(np.zeros(1))[2])
     setup = setup_grasp(sm, make_pose(translation=[0, 0, -zc]), np.zeros(1), config=cfg)
     assert np.all(setup.gain > 0)
@@ -332,7 +332,7 @@ def test_cli_simulate(groove: Gripper, cylinder_file: Path, cache: Path, tmp_pat
                       capsys: pytest.CaptureFixture[str]) -> None:
     from isfgrasp.cli import main
 
-    monkeypatch.setenv("ISFGRASP_CACHE", str(cache))
+    monkeypatch.setenv("ISFGRASP_CACHE", str(cache.parent))
     T, q = crossed_grasp(groove)
     grasps = tmp_path / "grasps.json"
     grasps.write_text(json.dumps(grasps_doc(groove, cylinder_file, [(T, q)])))

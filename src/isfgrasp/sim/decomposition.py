@@ -48,11 +48,13 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: CoACD concavity thresholds tried in order after the plain hull (coarse to fine). On the
-#: R10 groove finger, 0.05 leaves 0.77 mm of fill, 0.03 and 0.025 leave 0.27 mm, 0.02
-#: leaves 0.07 mm with 9 parts; 0.01 gives 219 parts and takes minutes.
+#: R10 x 4 mm groove fingers (groove-y10 / groove-r10), CoACD at 0.05 leaves 0.77 / 0.48 mm
+#: of fill over the patch, at 0.02 0.07 / 0.13 mm (9 / 6 parts), at 0.01 219 parts and
+#: minutes; the cut hull leaves < 0.001 mm with 13 / 11 parts and needs no CoACD.
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.05, 0.02)
 
-_FORMAT_VERSION = 3  # bump when the decomposition or the cache layout changes
+_FORMAT_VERSION = 4  # bump when the selection, the fill measure or the cut change
+_COACD_VERSION = 1  # bump when the cached CoACD parts change
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,12 +117,14 @@ class _SurfaceProbe:
         self.radius = radius
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(mesh.faces, dtype=np.int64)
+        self.box: tuple[Array, Array] | None = None
         if region_points is None:
             face_ids = np.arange(len(faces), dtype=np.int64)
             self.region_tree = None
         else:
             region = np.asarray(region_points, dtype=np.float64).reshape(-1, 3)
             self.region_tree = KDTree(region)
+            self.box = (region.min(axis=0) - radius, region.max(axis=0) + radius)
             d, _ = self.region_tree.query(np.asarray(mesh.triangles_center, dtype=np.float64))
             tri = vertices[faces]
             longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
@@ -152,9 +156,11 @@ class _SurfaceProbe:
             longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
             d, _ = self.region_tree.query(np.ascontiguousarray(tri.mean(axis=1)))
             face_ids = face_ids[d < self.radius + longest]
-        points, _ = _sample_faces(vertices, faces, face_ids, self.spacing, self.rng)
+        # parts are sampled at twice the spacing: the height varies smoothly over a face
+        points, _ = _sample_faces(vertices, faces, face_ids, 2.0 * self.spacing, self.rng)
         points = np.vstack([points, vertices])
-        if self.region_tree is not None:
+        if self.region_tree is not None and self.box is not None:
+            points = points[np.all((points >= self.box[0]) & (points <= self.box[1]), axis=1)]
             d, _ = self.region_tree.query(points)
             points = points[d < self.radius]
         if len(points) == 0:
@@ -377,7 +383,7 @@ def coacd_parts(
     """
     path = None
     if folder is not None:
-        path = folder / f"{_mesh_hash(mesh)}-t{threshold!r}-s{seed}-v{_FORMAT_VERSION}.npz"
+        path = folder / f"{_mesh_hash(mesh)}-t{threshold!r}-s{seed}-v{_COACD_VERSION}.npz"
         if path.exists():
             cached = _load_parts(path)
             if cached is not None:
