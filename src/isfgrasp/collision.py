@@ -269,12 +269,17 @@ def _trilinear(sdf, base, nx, ny, nz, u, v, w):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def points_in_links(  # type: ignore[no-untyped-def]
     T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin,
-    sdf_pitch, sdf_shape, pts, out_min, out_arg
+    sdf_pitch, sdf_shape, pts, active, out_min, out_arg
 ):
     """Per link, the least signed distance to that link (negative = inside) of object
     points ``pts`` (object frame), by trilinear interpolation in the link's grid, and the
-    point attaining it; +inf / -1 if no point lies within the grid."""
+    point attaining it; +inf / -1 if no point lies within the grid or the link is not
+    ``active``."""
     for i in range(links.shape[0]):
+        out_min[i] = np.inf
+        out_arg[i] = -1
+        if not active[i]:
+            continue
         L = links[i]
         M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
         R = M[:3, :3]
@@ -436,20 +441,22 @@ class Collider:
                         nn)
         return sd, d, nn
 
-    def object_in_links(self, gripper2object: Array, q: Array, *,
-                        points: Array | None = None) -> tuple[Array, NDArray[np.int64]]:
+    def object_in_links(self, gripper2object: Array, q: Array, *, points: Array | None = None,
+                        active: NDArray[np.bool_] | None = None,
+                        ) -> tuple[Array, NDArray[np.int64]]:
         """Per link (order of ``geometry.names``), the least signed distance of the object
         points (``points``, default all of ``cloud``) to that link (negative: inside; +inf
-        when none is within 2 mm of it) and the index of the point attaining it (-1 if
-        none)."""
+        when none is within 2 mm of it, or the link is not in the mask ``active``) and the
+        index of the point attaining it (-1 if none)."""
         geo = self.geometry
         out = np.empty(len(geo.links))
         arg = np.empty(len(geo.links), dtype=np.int64)
         pts = self.cloud if points is None else points
+        mask = np.ones(len(geo.links), dtype=np.bool_) if active is None else active
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
                         np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.sdf,
                         geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, pts,
-                        out, arg)
+                        mask, out, arg)
         return out, arg
 
     def points_near(self, gripper2object: Array, q: Array, margin: float = 0.005) -> Array:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .collision import Collider
+from .collision import Collider, object_signed_distance
 from .errors import InputError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
@@ -89,7 +89,7 @@ class PlanConfig:
     merge_distance: float = 0.002
     merge_angle_deg: float = 10.0
     viewpoint: tuple[float, float, float] | None = None
-    collision_spacing: float = 0.0006
+    collision_spacing: float = 0.0008
     orientation_candidates: int = 4
     finger_spacing: float | None = 0.0012
 
@@ -279,13 +279,14 @@ class Planner:
         palm = guard[~np.isin(geo.sample_link[guard], finger_slots)]
         if not len(palm):
             return poses[0]
-        best, best_score = poses[0], -np.inf
-        for T in poses:
-            sd, _, _ = col.link_sample_distances(T, q0, rows=palm)
-            score = float(sd.min())
-            if score > best_score:
-                best, best_score = T, score
-        return best
+        link_poses = self.gripper.table.link_poses(q0)
+        pts = geo.samples[palm]
+        owner = geo.links[geo.sample_link[palm]]
+        world = np.concatenate([
+            np.einsum("nij,nj->ni", (T @ link_poses)[owner][:, :3, :3], pts)
+            + (T @ link_poses)[owner][:, :3, 3] for T in poses])
+        sd = object_signed_distance(scene.index, world).reshape(len(poses), -1)
+        return poses[int(np.argmax(sd.min(axis=1)))]
 
     def plan(self, obj: ObjectData | Scene) -> PlanResult:
         """Run the guided sampling and rank the grasps."""

@@ -78,9 +78,11 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
                      for f in g.fingers]
     near = collider.points_near(T, q, margin=0.01)
+    active = np.zeros(len(geo.links), dtype=np.bool_)
+    active[slot] = True
     best_worst = np.inf
     for it in range(iterations + 1):  # the last round only measures the returned pose
-        vals, args = collider.object_in_links(T, q, points=near)
+        vals, args = collider.object_in_links(T, q, points=near, active=active)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
         for fi, f in enumerate(g.fingers):
