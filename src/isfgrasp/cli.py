@@ -128,6 +128,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--gripper", help="default: the gripper in the grasps file")
     s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
     s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
+    s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
+    s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
     return ap
 

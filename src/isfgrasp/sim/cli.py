@@ -40,6 +40,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     report = simulate_grasps(
         args.grasps, object_path=args.object, scale=args.scale, gripper=args.gripper,
         top=args.top, table=args.table, progress=_line,
+        grip_force=getattr(args, "grip_force", None), friction=getattr(args, "friction", None),
+        margin=not getattr(args, "no_margin", False),
     )
     path = write_sim_report(report, args.output)
     ok = sum(g.success for g in report.grasps)
