@@ -177,3 +177,23 @@ def test_benchmark_objects_have_a_collision_free_grasp_under_1_5_mm(
     for grasp in result.grasps[:1]:
         c = independent_check(gripper, obj.mesh, grasp)
         assert c["depth"] <= 0.001 and c["min_coverage"] >= 0.15, c
+
+
+def test_cluttered_unsegmented_cloud_gives_grasps_clear_of_every_object() -> None:
+    """Three parts side by side, seen as one unsegmented cloud: grasps are found and none
+    collides with the neighbours of the part it grasps."""
+    gripper = load_gripper(builtin_gripper_path("groove-r10"))
+    parts = [trimesh.creation.cylinder(radius=0.01, height=0.05, sections=48),
+             trimesh.creation.box((0.02, 0.03, 0.04)),
+             trimesh.creation.capsule(height=0.03, radius=0.009, count=[16, 16])]
+    for m, x in zip(parts, (-0.045, 0.0, 0.045), strict=True):
+        m.apply_translation((x, 0.0, 0.0))
+    scene_mesh = trimesh.util.concatenate(parts)
+    pts, _ = trimesh.sample.sample_surface(scene_mesh, 15000, seed=3)
+    from isfgrasp.objects import object_from_points
+
+    result = Planner(gripper, PlanConfig(samples=40, seed=0)).plan(object_from_points(pts))
+    assert result.grasps
+    for grasp in result.grasps[:3]:
+        depths = [independent_check(gripper, m, grasp)["depth"] for m in parts]
+        assert max(depths) <= 0.001, depths
