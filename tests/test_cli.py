@@ -50,7 +50,7 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
     assert all(a["fit_error_mm"] <= b["fit_error_mm"]
                for a, b in zip(doc["grasps"], doc["grasps"][1:], strict=False))
     assert png.stat().st_size > 10_000
-    assert "grasps written" in capsys.readouterr().out
+    assert "executable grasps written" in capsys.readouterr().out
 
 
 def test_demo_runs_on_built_in_defaults(tmp_path: Path) -> None:

@@ -71,8 +71,10 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
     write_grasps(output, doc)
     s = doc["summary"]
     t = doc["timing"]
+    extra = len(doc["grasps"]) - s["executable"]
     print(f"{object_path.name}: {s['samples']} samples, {s['collision_free']} collision-free, "
-          f"{s['executable']} grasps written to {output}"
+          f"{s['executable']} executable grasps"
+          + (f" (+{extra} others, as asked)" if extra else "") + f" written to {output}"
           + (f" (picture: {image})" if image is not None else ""))
     per = t["per_collision_free_grasp_s"]
     print(f"time: preprocess {t['preprocess_s'] * 1e3:.0f} ms, plan {t['plan_s'] * 1e3:.0f} ms"

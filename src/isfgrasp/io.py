@@ -44,7 +44,7 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return path
 
 
-def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper) -> dict[str, Any]:
+def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) -> dict[str, Any]:
     T = grasp.gripper2object
     return {
         "rank": rank,
@@ -57,6 +57,8 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper) -> dict[str, Any]:
         "coverage": {f.link: float(c) for f, c in zip(gripper.fingers, grasp.coverage,
                                                       strict=True)},
         "collision_free": bool(grasp.collision_free),
+        "executable": bool(executable),
+        "opposition": float(grasp.opposition),
         "cluster": int(grasp.cluster),
         "sample": int(grasp.sample),
         "kept_fraction": float(grasp.kept_fraction),
@@ -99,7 +101,8 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    "per_collision_free_grasp_s": plan_s / n_free if n_free else None},
         "summary": {"samples": len(result.samples), "collision_free": n_free,
                     "executable": len(result.grasps)},
-        "grasps": [_grasp_entry(i + 1, g, gripper) for i, g in enumerate(grasps)],
+        "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps))
+                   for i, g in enumerate(grasps)],
     }
 
 
