@@ -449,11 +449,11 @@ def consistent_flips(patch: trimesh.Trimesh, labels: NDArray[np.int64]) -> NDArr
     return parity
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def winding_numbers(tris, pts):  # type: ignore[no-untyped-def]
     """Generalised winding number of the triangles ``tris`` (F, 3, 3) at ``pts`` (n, 3)."""
     out = np.zeros(pts.shape[0])
-    for i in range(pts.shape[0]):
+    for i in numba.prange(pts.shape[0]):
         total = 0.0
         px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
         for f in range(tris.shape[0]):

@@ -39,6 +39,7 @@ from pykdtree.kdtree import KDTree
 
 from ._kinematics import chain_pose
 from ._nn import nearest_one
+from ._urdf import winding_numbers
 
 if TYPE_CHECKING:
     from .fitting import ObjectIndex
@@ -101,33 +102,11 @@ def _sdf_grid(mesh: trimesh.Trimesh, pitch: float, margin: float,
         # inside/outside by the generalised winding number: exact for closed meshes, unlike
         # the nearest sample's normal, which misleads beside edges
         tris = np.ascontiguousarray(mesh.triangles, dtype=np.float64)
-        inside = _winding_parallel(tris, np.ascontiguousarray(nodes)) > 0.5
+        inside = winding_numbers(tris, np.ascontiguousarray(nodes)) > 0.5
     else:
         inside = np.einsum("ij,ij->i", nodes - pts[j], nrm[j]) < 0.0
     sign = np.where(inside, -1.0, 1.0)
     return (d * sign).astype(np.float64), lo, pitch, shape
-
-
-@numba.njit(cache=True, parallel=True)
-def _winding_parallel(tris, pts):  # type: ignore[no-untyped-def]
-    """Generalised winding number of triangles ``tris`` (F, 3, 3) at ``pts`` (n, 3)."""
-    out = np.zeros(pts.shape[0])
-    for i in numba.prange(pts.shape[0]):
-        total = 0.0
-        px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-        for f in range(tris.shape[0]):
-            ax, ay, az = tris[f, 0, 0] - px, tris[f, 0, 1] - py, tris[f, 0, 2] - pz
-            bx, by, bz = tris[f, 1, 0] - px, tris[f, 1, 1] - py, tris[f, 1, 2] - pz
-            cx, cy, cz = tris[f, 2, 0] - px, tris[f, 2, 1] - py, tris[f, 2, 2] - pz
-            la = np.sqrt(ax * ax + ay * ay + az * az)
-            lb = np.sqrt(bx * bx + by * by + bz * bz)
-            lc = np.sqrt(cx * cx + cy * cy + cz * cz)
-            det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-            div = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc
-                   + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb)
-            total += 2.0 * np.arctan2(det, div)
-        out[i] = total / (4.0 * np.pi)
-    return out
 
 
 _GEOMETRY_CACHE: weakref.WeakKeyDictionary[Gripper, LinkGeometry] = weakref.WeakKeyDictionary()
