@@ -46,7 +46,7 @@ def demo_object_path() -> Path:
 def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
               units: str | None, samples: int, clusters: int, seed: int, output: Path,
               image: Path | None, include_colliding: bool, viewpoint: list[float] | None,
-              top: int) -> int:
+              top: int, min_coverage: float = 0.15) -> int:
     from .io import grasps_document, write_grasps
     from .objects import load_object
     from .planner import PlanConfig, Planner
@@ -54,7 +54,7 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
     t0 = time.perf_counter()
     gripper, builtin = resolve_gripper(gripper_spec)
     obj = load_object(object_path, scale=scale, units=units)  # type: ignore[arg-type]
-    config = PlanConfig(samples=samples, clusters=clusters, seed=seed,
+    config = PlanConfig(samples=samples, clusters=clusters, seed=seed, min_coverage=min_coverage,
                         viewpoint=None if viewpoint is None else
                         (viewpoint[0], viewpoint[1], viewpoint[2]))
     planner = Planner(gripper, config)
@@ -84,6 +84,10 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
         print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
               f"coverage {cov}")
+    elif s["collision_free"]:
+        print(f"no executable grasp: {s['collision_free']} samples are collision-free but in "
+              "none does every finger touch with opposing contacts (see --min-coverage, "
+              "--include-colliding); try more --samples or another --seed")
     else:
         print("no collision-free grasp found: try more --samples, another --seed, or check "
               "the object's units")
@@ -100,6 +104,9 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--clusters", type=int, default=6, help="k-means centres K (default 6)")
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         p.add_argument("--top", type=int, default=3, help="grasps drawn in the picture")
+        p.add_argument("--min-coverage", type=float, default=0.15,
+                       help="fraction of each finger's patch that must lie within 1.5 mm of "
+                            "the surface (default 0.15)")
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
@@ -157,12 +164,12 @@ def main(argv: list[str] | None = None) -> int:
                              samples=args.samples, clusters=args.clusters, seed=args.seed,
                              output=args.output, image=args.image,
                              include_colliding=args.include_colliding, viewpoint=None,
-                             top=args.top)
+                             top=args.top, min_coverage=args.min_coverage)
         return _run_plan(args.object, args.gripper, scale=args.scale, units=args.units,
                          samples=args.samples, clusters=args.clusters, seed=args.seed,
                          output=args.output, image=args.image,
                          include_colliding=args.include_colliding, viewpoint=args.viewpoint,
-                         top=args.top)
+                         top=args.top, min_coverage=args.min_coverage)
     except IsfgraspError as e:
         print(f"isfgrasp: error: {e}", file=sys.stderr)
         return 2
