@@ -55,11 +55,8 @@ def _fmt(value: float | None, spec: str = ".2f") -> str:
 
 
 def _reason_kind(reason: str | None) -> str:
-    """The first words of a failure reason, for a tally (numbers stripped)."""
-    if reason is None:
-        return "held"
-    head = reason.split(":")[0].split("(")[0].strip()
-    return " ".join(w for w in head.split() if not any(c.isdigit() for c in w))[:60]
+    """A failure reason without its parenthesised details, for a tally."""
+    return "held" if reason is None else reason.split(" (")[0].strip()[:80]
 
 
 def _progress(name: str, planner: str) -> Any:
@@ -256,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=HERE / "results")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
+    commit = _git_commit()
     _limit_memory(args.memory_limit_gb)
     spec = json.loads((args.shared / "objects" / "objects.json").read_text())
     objects = spec["objects"]
@@ -295,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     sim_cfg = SimConfig(grip_force=args.grip_force)
     meta = {"python": sys.version.split()[0], "machine": platform.machine(),
             "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
-            "commit": _git_commit(), "gripper": "groove-y10", "samples": args.samples,
+            "commit": commit, "gripper": "groove-y10", "samples": args.samples,
             "seed": 0, "top": args.top, "grip_force_n": args.grip_force,
             "friction": sim_cfg.friction, "mode": "floating", "margin": margin,
             "memory_limit_gb": args.memory_limit_gb, "run_s": run_s,
