@@ -257,6 +257,10 @@ def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> N
     return inside
 
 
+MAX_CANDIDATE_PLANES = 256
+"""Cap on the cutting planes considered per convex part (memory: samples x planes)."""
+
+
 def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill: float,
             max_planes: int, *, depth: int = 3, budget: int = 256
             ) -> list[tuple[Array, IntArray]]:
@@ -286,6 +290,12 @@ def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill:
                    round(float(probe.face_offsets[fi]) / 1e-6))
             cand.setdefault(key, int(fi))
         faces = np.array(sorted(cand.values()), dtype=np.int64)
+        if len(faces) > MAX_CANDIDATE_PLANES:
+            # scanned meshes have thousands of face planes: keep those the part sticks out
+            # over the most, so the (samples x planes) cover table stays small
+            stick = np.zeros(len(probe.face_normals))
+            np.maximum.at(stick, face, h)
+            faces = np.sort(faces[np.argsort(-stick[faces])[:MAX_CANDIDATE_PLANES]])
         normals, offsets = probe.face_normals[faces], probe.face_offsets[faces]
         samples = probe.samples[_inside(part, probe.samples)]
         covers = (samples @ normals.T - offsets) <= tol  # (samples, planes)
