@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 from scipy.cluster.vq import kmeans2
 
 from .errors import InputError
-from .frames import random_rotations
 
 __all__ = ["kmeans_centres", "RegretSampler", "start_pose"]
 
@@ -82,7 +81,3 @@ def start_pose(centre: Array, rotation: Array, contact_centre: Array) -> Array:
     T[:3, 3] = np.asarray(centre) - rotation @ np.asarray(contact_centre)
     return T
 
-
-def random_start_rotations(rng: np.random.Generator, n: int) -> Array:
-    """Uniform random orientations ``(n, 3, 3)``."""
-    return random_rotations(rng, n)
