@@ -31,6 +31,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -82,6 +84,7 @@ def _simulate(planner: str, result: Any, gripper: Any, path: Path, scale: float,
         print(f"  {name:22s} {planner:9s} no executable grasp", flush=True)
         return row
     fit = {e["rank"]: e["fit_error_mm"] for e in doc["grasps"]}
+    hold = {e["rank"]: e.get("hold_force_n") for e in doc["grasps"]}
     kw = {"object_path": path, "scale": scale, "gripper": gripper,
           "grip_force": args.grip_force, "margin": not args.no_margin,
           "progress": _progress(name, planner)}
@@ -90,6 +93,7 @@ def _simulate(planner: str, result: Any, gripper: Any, path: Path, scale: float,
         rd = report_dict(report)
         for e in rd["grasps"]:
             e["fit_error_mm"] = fit.get(e["rank"])
+            e["predicted_hold_n"] = hold.get(e["rank"])
         row["grasps"] += rd["grasps"]
         row["notes"] += [n for n in rd["notes"] if n not in row["notes"]]
         row["decomposition"].append(rd["decomposition"])
@@ -158,6 +162,7 @@ def _summary(rows: list[dict[str, Any]], planner: str) -> dict[str, Any]:
         "failure_reasons": dict(Counter(_reason_kind(g["reason"]) for g in grasps
                                         if not g["success"])),
         "per_grasp_fallbacks": sum(p["fallback"] is not None for p in per),
+        **_prediction(held),
         "simulator_errors": sum(len(p["errors"]) for p in per),
     }
 
@@ -201,6 +206,24 @@ def _limit_memory(gb: float) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
 
 
+def _prediction(held: list[dict[str, Any]]) -> dict[str, Any]:
+    """How the planner's predicted holding force compares with the simulated margin, over
+    the grasps that hold and have both."""
+    pairs = [(g["predicted_hold_n"], g["force_margin_n"]) for g in held
+             if g.get("predicted_hold_n") is not None and g.get("force_margin_n") is not None]
+    if len(pairs) < 3:
+        return {"prediction_pairs": len(pairs), "prediction_spearman": None,
+                "median_predicted_over_simulated": None}
+    from scipy.stats import spearmanr
+
+    pred, sim = np.array(pairs).T
+    pos = (pred > 0) & (sim > 0)
+    return {"prediction_pairs": len(pairs),
+            "prediction_spearman": float(spearmanr(pred, sim).statistic),
+            "median_predicted_over_simulated":
+                float(np.median(pred[pos] / sim[pos])) if pos.any() else None}
+
+
 def _table(summary: dict[str, Any], n: int, top: int, force: float) -> list[str]:
     s_i, s_a = summary["isfgrasp"], summary["antipodal"]
 
@@ -233,6 +256,10 @@ def _table(summary: dict[str, Any], n: int, top: int, force: float) -> list[str]
         line("median model build, incl. convex decomposition (s)", "median_model_s", ".1f"),
         line("wall time per grasp, all included (s)", "wall_s_per_grasp", ".2f"),
         line("top-1 not simulated (simulator error)", "objects_top1_not_simulated", "d"),
+        line("predicted holding force vs simulated margin: grasps compared",
+             "prediction_pairs", "d"),
+        line("  rank correlation (Spearman)", "prediction_spearman", ".2f"),
+        line("  median predicted / simulated", "median_predicted_over_simulated", ".2f"),
     ]
 
 

@@ -98,14 +98,43 @@ def test_top_grasps_hold_up_under_an_independent_check(tmp_path: Path, gripper_n
             else builtin_gripper_path(gripper_name, cache_dir=tmp_path / "cache"))
     gripper = load_gripper(path)
     mesh = PARTS[part]()
-    result = Planner(gripper, PlanConfig(samples=40, seed=1)).plan(object_from_mesh(mesh))
+    cfg = PlanConfig(samples=40, seed=1, min_coverage=0.15)
+    result = Planner(gripper, cfg).plan(object_from_mesh(mesh))
     assert result.grasps, "no executable grasp found"
     for grasp in result.grasps[:3]:
+        assert grasp.hold_force <= cfg.grip_force / cfg.hold_safety
         c = independent_check(gripper, mesh, grasp)
         assert c["depth"] <= 0.001, c
         assert c["min_coverage"] >= 0.15, c
         assert c["opposition"] <= 0.7072, c  # contact normals oppose (> 90 degrees apart)
         assert grasp.fit_error <= 0.0015
+
+
+def test_hold_prediction_of_an_aligned_cylinder_grasp_matches_friction() -> None:
+    """groove-r10 along a cylinder of its radius: the weight across the jaw is carried by
+    friction on both fingers, F >= W / (2 mu), and no direction needs much more (the
+    groove's walls can wedge, each finger's normal force is at most 2 F)."""
+    gripper = load_gripper(builtin_gripper_path("groove-r10"))
+    mesh = trimesh.creation.cylinder(radius=0.01, height=0.06, sections=64)
+    cfg = PlanConfig(samples=30, seed=0)
+    result = Planner(gripper, cfg).plan(object_from_mesh(mesh))
+    best = result.grasps[0]
+    assert best.coverage.min() > 0.9
+    weight = 1000.0 * mesh.volume * 9.81
+    assert result.scene.mass == pytest.approx(1000.0 * mesh.volume)
+    assert weight / (2 * cfg.friction) / cfg_kappa() <= best.hold_force <= \
+        weight / (2 * cfg.friction) * 1.6
+    # Ranked by predicted holding force on request.
+    by_hold = Planner(gripper, PlanConfig(samples=30, seed=0, rank_by="hold")).plan(
+        object_from_mesh(mesh))
+    forces = [g.hold_force for g in by_hold.grasps]
+    assert forces == sorted(forces)
+
+
+def cfg_kappa() -> float:
+    from isfgrasp.hold import KAPPA
+
+    return KAPPA
 
 
 def test_ranking_is_by_fit_error_and_duplicates_are_merged() -> None:
@@ -146,7 +175,8 @@ def test_point_cloud_part_plans_and_grasps_are_on_the_surface() -> None:
     pts = pts + rng.normal(0.0, 0.0002, pts.shape)  # 0.2 mm sensor noise
     from isfgrasp.objects import object_from_points
 
-    result = Planner(gripper, PlanConfig(samples=30, seed=0)).plan(object_from_points(pts))
+    result = Planner(gripper, PlanConfig(samples=30, seed=0, min_coverage=0.15)).plan(
+        object_from_points(pts))
     assert result.grasps
     c = independent_check(gripper, mesh, result.grasps[0])
     assert c["depth"] <= 0.001 and c["min_coverage"] >= 0.15
@@ -174,9 +204,12 @@ def test_benchmark_objects_have_a_collision_free_grasp_under_1_5_mm(
     c = independent_check(gripper, obj.mesh, free[0])
     assert c["depth"] <= 0.001, c
     # the ranked output holds only executable grasps, each really touching with every finger
+    # (by default coverage is not required: the hold prediction asks for contacts that hold)
+    assert result.grasps
     for grasp in result.grasps[:1]:
         c = independent_check(gripper, obj.mesh, grasp)
-        assert c["depth"] <= 0.001 and c["min_coverage"] >= 0.15, c
+        assert c["depth"] <= 0.001 and c["min_coverage"] > 0.0, c
+        assert np.isfinite(grasp.hold_force)
 
 
 def test_cluttered_unsegmented_cloud_gives_grasps_clear_of_every_object() -> None:

@@ -12,7 +12,7 @@ import sys
 import time
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError, IsfgraspError
 
@@ -46,7 +46,7 @@ def demo_object_path() -> Path:
 def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
               units: str | None, samples: int, clusters: int, seed: int, output: Path,
               image: Path | None, include_colliding: bool, viewpoint: list[float] | None,
-              top: int, min_coverage: float = 0.15) -> int:
+              top: int, overrides: dict[str, Any] | None = None) -> int:
     from .io import grasps_document, write_grasps
     from .objects import load_object
     from .planner import PlanConfig, Planner
@@ -54,9 +54,9 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
     t0 = time.perf_counter()
     gripper, builtin = resolve_gripper(gripper_spec)
     obj = load_object(object_path, scale=scale, units=units)  # type: ignore[arg-type]
-    config = PlanConfig(samples=samples, clusters=clusters, seed=seed, min_coverage=min_coverage,
+    config = PlanConfig(samples=samples, clusters=clusters, seed=seed,
                         viewpoint=None if viewpoint is None else
-                        (viewpoint[0], viewpoint[1], viewpoint[2]))
+                        (viewpoint[0], viewpoint[1], viewpoint[2]), **(overrides or {}))
     planner = Planner(gripper, config)
     scene = planner.prepare(obj)
     result = planner.plan(scene)
@@ -82,11 +82,15 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
     if doc["grasps"]:
         b = doc["grasps"][0]
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
+        hold = b.get("hold_force_n")
         print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
-              f"coverage {cov}")
+              f"coverage {cov}"
+              + (f", needs {hold:.3g} N per finger to hold {s['object_mass_kg'] * 1e3:.0f} g"
+                 if hold is not None else ""))
     elif s["collision_free"]:
         print(f"no executable grasp: {s['collision_free']} samples are collision-free but in "
-              "none does every finger touch with opposing contacts (see --min-coverage, "
+              "none does every finger touch with opposing contacts that hold the part at "
+              f"half the grip force (see --min-coverage, --grip-force, --mass, "
               "--include-colliding); try more --samples or another --seed")
     else:
         print("no collision-free grasp found: try more --samples, another --seed, or check "
@@ -104,9 +108,24 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--clusters", type=int, default=6, help="k-means centres K (default 6)")
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
         p.add_argument("--top", type=int, default=3, help="grasps drawn in the picture")
-        p.add_argument("--min-coverage", type=float, default=0.15,
+        from .planner import PlanConfig
+
+        d = PlanConfig()
+        p.add_argument("--min-coverage", type=float, default=d.min_coverage,
                        help="fraction of each finger's patch that must lie within 1.5 mm of "
-                            "the surface (default 0.15)")
+                            f"the surface (default {d.min_coverage})")
+        p.add_argument("--grip-force", type=float, default=d.grip_force,
+                       help="grip force per finger, N; executable grasps need at most half "
+                            f"of it to hold the part (default {d.grip_force})")
+        p.add_argument("--friction", type=float, default=d.friction,
+                       help=f"finger-part friction coefficient (default {d.friction})")
+        p.add_argument("--mass", type=float, help="part mass, kg (default: its volume times "
+                       "--density)")
+        p.add_argument("--density", type=float, default=d.density,
+                       help=f"part density, kg/m^3 (default {d.density:g})")
+        p.add_argument("--rank-by", choices=["hold", "fit"], default=d.rank_by,
+                       help="order: least holding force first, or least fit error first "
+                            f"(the paper's) (default {d.rank_by})")
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
@@ -144,6 +163,12 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    return {"min_coverage": args.min_coverage, "grip_force": args.grip_force,
+            "friction": args.friction, "object_mass": args.mass, "density": args.density,
+            "rank_by": args.rank_by}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
@@ -164,12 +189,12 @@ def main(argv: list[str] | None = None) -> int:
                              samples=args.samples, clusters=args.clusters, seed=args.seed,
                              output=args.output, image=args.image,
                              include_colliding=args.include_colliding, viewpoint=None,
-                             top=args.top, min_coverage=args.min_coverage)
+                             top=args.top, overrides=_overrides(args))
         return _run_plan(args.object, args.gripper, scale=args.scale, units=args.units,
                          samples=args.samples, clusters=args.clusters, seed=args.seed,
                          output=args.output, image=args.image,
                          include_colliding=args.include_colliding, viewpoint=args.viewpoint,
-                         top=args.top, min_coverage=args.min_coverage)
+                         top=args.top, overrides=_overrides(args))
     except IsfgraspError as e:
         print(f"isfgrasp: error: {e}", file=sys.stderr)
         return 2

@@ -64,6 +64,7 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) ->
         "kept_fraction": float(grasp.kept_fraction),
         "penetration_mm": float(grasp.depth * 1e3),
         "isf_iterations": int(grasp.fit.iterations),
+        "hold_force_n": float(grasp.hold_force) if np.isfinite(grasp.hold_force) else None,
     }
 
 
@@ -94,13 +95,17 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    "delta_e": cfg.fit.delta_e, "penetration_weight": cfg.fit.penetration_weight,
                    "spacing_m": cfg.spacing, "clearance_m": cfg.clearance,
                    "min_coverage": cfg.min_coverage,
-                   "coverage_distance_m": cfg.coverage_distance},
+                   "coverage_distance_m": cfg.coverage_distance,
+                   "grip_force_n": cfg.grip_force, "hold_safety": cfg.hold_safety,
+                   "friction": cfg.friction, "contact_distance_m": cfg.contact_distance,
+                   "rank_by": cfg.rank_by},
         "timing": {"preprocess_s": result.timing["preprocess_s"], "plan_s": plan_s,
                    "total_s": total_s if total_s is not None else
                    result.timing["preprocess_s"] + plan_s,
                    "per_collision_free_grasp_s": plan_s / n_free if n_free else None},
         "summary": {"samples": len(result.samples), "collision_free": n_free,
-                    "executable": len(result.grasps)},
+                    "executable": len(result.grasps),
+                    "object_mass_kg": float(result.scene.mass)},
         "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps))
                    for i, g in enumerate(grasps)],
     }

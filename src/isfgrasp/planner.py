@@ -23,6 +23,7 @@ from .collision import Collider, object_signed_distance
 from .errors import InputError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
+from .hold import GRAVITY, finger_contacts, mass_properties, required_grip_force
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
 from .sampling import RegretSampler, kmeans_centres, start_pose
@@ -34,6 +35,7 @@ __all__ = ["PlanConfig", "Grasp", "PlanResult", "Scene", "Planner", "plan_grasps
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
+MAX_OPPOSITION = 0.7071  # two fingers: contact normals more than 90 degrees apart
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,23 @@ class PlanConfig:
         the object is used (1: the paper's single random orientation).
     finger_spacing : float or None, metres
         Finest spacing of the finger samples used by ISF (None: as loaded).
+    grip_force : float, N
+        Force each finger will squeeze with; a grasp is executable only if it needs at
+        most ``grip_force / hold_safety`` to hold the object's weight in every direction
+        (see :mod:`isfgrasp.hold`).
+    hold_safety : float
+        Factor between the grip force and the force the grasp is predicted to need.
+    friction : float
+        Friction coefficient finger-object for the hold prediction.
+    density : float, kg/m^3
+        Object density, for its weight (meshes: volume; clouds: convex hull).
+    object_mass : float or None, kg
+        Overrides ``density``.
+    contact_distance : float, metres
+        Finger samples this close to the surface at the settled grasp count as contacts.
+    rank_by : {"hold", "fit"}
+        Order of the executable grasps: least predicted holding force first ("hold"), or
+        least fit error first ("fit", the paper's).
     """
 
     samples: int = 60
@@ -84,7 +103,7 @@ class PlanConfig:
     spacing: float = 0.0015
     clearance: float = 0.00025
     collision_tolerance: float = 0.0005
-    min_coverage: float = 0.15
+    min_coverage: float = 0.0
     coverage_distance: float = 0.0015
     merge_distance: float = 0.002
     merge_angle_deg: float = 10.0
@@ -92,6 +111,13 @@ class PlanConfig:
     collision_spacing: float = 0.0008
     orientation_candidates: int = 4
     finger_spacing: float | None = 0.0012
+    grip_force: float = 10.0
+    hold_safety: float = 2.0
+    friction: float = 0.5
+    density: float = 1000.0
+    object_mass: float | None = None
+    contact_distance: float = 0.001
+    rank_by: str = "fit"
 
     def validate(self) -> None:
         self.fit.validate()
@@ -102,6 +128,11 @@ class PlanConfig:
             ("collision_tolerance", self.collision_tolerance >= 0),
             ("min_coverage", 0 <= self.min_coverage <= 1),
             ("coverage_distance", self.coverage_distance > 0),
+            ("grip_force", self.grip_force > 0), ("hold_safety", self.hold_safety >= 1),
+            ("friction", self.friction > 0), ("density", self.density > 0),
+            ("object_mass", self.object_mass is None or self.object_mass > 0),
+            ("contact_distance", self.contact_distance > 0),
+            ("rank_by", self.rank_by in ("hold", "fit")),
         ]:
             if not ok:
                 raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
@@ -136,6 +167,10 @@ class Grasp:
         The ISF run (error history per iteration).
     opposition : float
         ``|sum of the fingers' mean contact normals| / F``: 0 opposed, 1 all alike.
+    hold_force : float, N
+        Grip force per finger the grasp needs to hold the object's weight in every
+        direction (:func:`isfgrasp.hold.required_grip_force`); inf when it cannot hold or
+        was not evaluated (colliding, a finger without contact, unopposed).
     """
 
     gripper2object: Array
@@ -150,12 +185,15 @@ class Grasp:
     sample: int
     fit: FitResult = field(repr=False)
     opposition: float = 0.0
+    hold_force: float = float("inf")
 
-    def executable(self, min_coverage: float, max_opposition: float = 0.7071) -> bool:
-        """Collision-free, every finger covering ``min_coverage`` of its patch, and contact
-        normals that oppose (for two fingers: more than 90 degrees apart)."""
+    def executable(self, min_coverage: float, max_opposition: float = MAX_OPPOSITION,
+                   max_hold_force: float = float("inf")) -> bool:
+        """Collision-free, every finger covering ``min_coverage`` of its patch, contact
+        normals that oppose (for two fingers: more than 90 degrees apart), and a predicted
+        holding force of at most ``max_hold_force``."""
         return (self.collision_free and bool(np.all(self.coverage >= min_coverage))
-                and self.opposition <= max_opposition)
+                and self.opposition <= max_opposition and self.hold_force <= max_hold_force)
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,6 +208,8 @@ class Scene:
     fingers: FingerSet
     centres: Array
     preprocess_s: float
+    mass: float = 0.0
+    com: Array = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,8 +261,9 @@ class Planner:
         fingers = finger_set(g, cfg.fit.levels, spacing=cfg.finger_spacing)
         centres = kmeans_centres(prepared.points, min(cfg.clusters, len(prepared.points)),
                                  seed=cfg.seed)
+        mass, com = object_mass(obj, density=cfg.density, mass=cfg.object_mass)
         return Scene(obj, prepared, index, collider, SurfaceDistance(collider.cloud), fingers,
-                     centres, time.perf_counter() - t0)
+                     centres, time.perf_counter() - t0, mass, com)
 
     def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
                    sample: int = -1) -> Grasp:
@@ -256,13 +297,19 @@ class Planner:
             rep = scene.collider.check(st.gripper2object, st.joints)
         cov, opp = contact_summary(scene.surface, g, st.gripper2object, st.joints,
                                    distance=cfg.coverage_distance)
+        hold = float("inf")
+        if not rep.collision and opp <= MAX_OPPOSITION and np.all(cov > 0):
+            contacts = finger_contacts(scene.collider, st.gripper2object, st.joints,
+                                       distance=cfg.contact_distance)
+            hold = required_grip_force(contacts, scene.com, scene.mass * GRAVITY,
+                                       friction=cfg.friction)
         T_err, q_err = (st.gripper2object, st.joints) if error_at_grasp else (gripper2object, q)
         stats = fit_statistics(scene.index, g, scene.fingers, T_err, q_err,
                                outlier_distance=cfg.fit.outlier_distance,
                                normal_cos=cfg.fit.normal_cos)
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
                      stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
-                     opp)
+                     opp, hold)
 
     def _pick_start(self, scene: Scene, centre: Array, rotations: Array, contact_centre: Array,
                     q0: Array) -> Array:
@@ -312,12 +359,31 @@ class Planner:
             records.append(grasp)
         ranked = rank_grasps(records, min_coverage=cfg.min_coverage,
                              merge_distance=cfg.merge_distance,
-                             merge_angle_deg=cfg.merge_angle_deg)
+                             merge_angle_deg=cfg.merge_angle_deg,
+                             max_hold_force=cfg.grip_force / cfg.hold_safety, rank_by=cfg.rank_by)
         plan_s = time.perf_counter() - t0
         log.info("planned %d samples in %.3f s: %d collision-free, %d executable after merging",
                  cfg.samples, plan_s, sum(r.collision_free for r in records), len(ranked))
         return PlanResult(ranked, records, {"preprocess_s": scene.preprocess_s, "plan_s": plan_s},
                           cfg, scene)
+
+
+def object_mass(obj: ObjectData, *, density: float, mass: float | None = None
+                ) -> tuple[float, Array]:
+    """``(mass kg, centre of mass (3,))``: of the solid mesh, or for a cloud of its convex
+    hull (a partial view underestimates it; pass ``mass`` when it is known)."""
+    if obj.mesh is not None:
+        m, com, _ = mass_properties(obj.mesh, density, mass)
+        return m, com
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(obj.points, dtype=np.float64)
+    try:
+        volume = float(ConvexHull(pts).volume)
+    except (QhullError, ValueError):
+        volume = 0.0
+    m = density * volume if mass is None else float(mass)
+    return (m if m > 0 else 1e-3), pts.mean(axis=0)
 
 
 def dense_surface_samples(mesh: object, spacing: float, *, seed: int = 0) -> Array:
@@ -331,10 +397,16 @@ def dense_surface_samples(mesh: object, spacing: float, *, seed: int = 0) -> Arr
 
 
 def rank_grasps(records: list[Grasp], *, min_coverage: float, merge_distance: float,
-                merge_angle_deg: float) -> list[Grasp]:
-    """Executable grasps by fit error, each dropped if a better one lies within
-    ``merge_distance`` and ``merge_angle_deg``."""
-    good = sorted((r for r in records if r.executable(min_coverage)), key=lambda r: r.fit_error)
+                merge_angle_deg: float, max_hold_force: float = float("inf"),
+                rank_by: str = "fit") -> list[Grasp]:
+    """Executable grasps, least predicted holding force first (``rank_by="hold"``; ties by
+    fit error) or least fit error first (``"fit"``), each dropped if a better one lies
+    within ``merge_distance`` and ``merge_angle_deg``."""
+    def key(r: Grasp) -> tuple[float, float]:
+        return (r.hold_force, r.fit_error) if rank_by == "hold" else (r.fit_error, r.hold_force)
+
+    good = sorted((r for r in records if r.executable(min_coverage,
+                                                      max_hold_force=max_hold_force)), key=key)
     kept: list[Grasp] = []
     cos_lim = np.cos(np.radians(merge_angle_deg))
     for r in good:
