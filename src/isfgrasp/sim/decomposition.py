@@ -260,6 +260,22 @@ def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> N
 MAX_CANDIDATE_PLANES = 256
 """Cap on the cutting planes considered per convex part (memory: samples x planes)."""
 
+_COVER_CHUNK = 16384
+"""Samples per block of :func:`_cover_table` (a block's float64 temporaries: at most
+``_COVER_CHUNK * MAX_CANDIDATE_PLANES * 8`` bytes = 32 MiB each)."""
+
+
+def _cover_table(samples: Array, normals: Array, offsets: Array, tol: float
+                 ) -> NDArray[np.bool_]:
+    """``(samples, planes)`` bool: sample ``i`` lies at most ``tol`` in front of plane ``j``
+    (``normals[j] . samples[i] - offsets[j] <= tol``), computed in blocks of samples so
+    only the bool table is held whole, never a float64 table of that size."""
+    covers = np.empty((len(samples), len(normals)), dtype=bool)
+    for start in range(0, len(samples), _COVER_CHUNK):
+        stop = start + _COVER_CHUNK
+        covers[start:stop] = (samples[start:stop] @ normals.T - offsets) <= tol
+    return covers
+
 
 def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill: float,
             max_planes: int, *, depth: int = 3, budget: int = 256
@@ -298,16 +314,18 @@ def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill:
             faces = np.sort(faces[np.argsort(-stick[faces])[:MAX_CANDIDATE_PLANES]])
         normals, offsets = probe.face_normals[faces], probe.face_offsets[faces]
         samples = probe.samples[_inside(part, probe.samples)]
-        covers = (samples @ normals.T - offsets) <= tol  # (samples, planes)
+        covers = _cover_table(samples, normals, offsets, tol)  # (samples, planes) bool
         chosen: list[int] = []
         left = np.ones(len(samples), dtype=bool)
+        gain = covers.sum(axis=0)  # per plane: samples left that it covers
         while left.any() and len(chosen) < min(max_planes, room):
-            gain = covers[left].sum(axis=0)
             k = int(np.argmax(gain))
             if gain[k] == 0:
                 break
             chosen.append(k)
-            left &= ~covers[:, k]
+            newly = left & covers[:, k]
+            gain -= covers[newly].sum(axis=0)
+            left &= ~newly
         if left.any():
             logger.debug("cut part: %d of %d surface samples stay more than %.3f mm outside "
                          "every cut copy", int(left.sum()), len(samples), tol * 1e3)
