@@ -47,8 +47,12 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
     assert abs(g["width"] - 2 * g["joints"]["finger_joint"]) < 1e-6
     # metres in the file: the capsule is 18 mm thick, so the jaw is about that wide
     assert 0.012 < g["width"] < 0.026
-    assert all(a["fit_error_mm"] <= b["fit_error_mm"]
-               for a, b in zip(doc["grasps"], doc["grasps"][1:], strict=False))
+    # ranked: fingers covering the preferred fraction first, then by fit error
+    pref = doc["config"]["preferred_coverage"]
+    keys = [(min(e["coverage"].values()) < pref, e["fit_error_mm"]) for e in doc["grasps"]]
+    assert keys == sorted(keys)
+    assert all(e["hold_force_n"] is not None and e["hold_force_n"] <= 0.5 *
+               doc["config"]["grip_force_n"] for e in doc["grasps"] if e["executable"])
     assert png.stat().st_size > 10_000
     assert "executable grasps written" in capsys.readouterr().out
 

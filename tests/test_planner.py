@@ -142,8 +142,11 @@ def test_ranking_is_by_fit_error_and_duplicates_are_merged() -> None:
     mesh = trimesh.creation.cylinder(radius=0.01, height=0.06, sections=64)
     cfg = PlanConfig(samples=30, seed=0)
     result = Planner(gripper, cfg).plan(object_from_mesh(mesh))
-    errs = [g.fit_error for g in result.grasps]
-    assert errs == sorted(errs)
+    # fingers covering the preferred fraction first, then the rest; by fit error in each
+    keys = [(not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.fit_error)
+            for g in result.grasps]
+    assert keys == sorted(keys)
+    assert not keys[0][0]
     for i, a in enumerate(result.grasps):
         for b in result.grasps[i + 1:]:
             close = np.linalg.norm(a.gripper2object[:3, 3] - b.gripper2object[:3, 3])

@@ -95,6 +95,7 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    "delta_e": cfg.fit.delta_e, "penetration_weight": cfg.fit.penetration_weight,
                    "spacing_m": cfg.spacing, "clearance_m": cfg.clearance,
                    "min_coverage": cfg.min_coverage,
+                   "preferred_coverage": cfg.preferred_coverage,
                    "coverage_distance_m": cfg.coverage_distance,
                    "grip_force_n": cfg.grip_force, "hold_safety": cfg.hold_safety,
                    "friction": cfg.friction, "contact_distance_m": cfg.contact_distance,

@@ -63,6 +63,10 @@ class PlanConfig:
     min_coverage : float
         Every finger must have at least this fraction of its patch within
         ``coverage_distance`` of the surface.
+    preferred_coverage : float
+        Grasps whose every finger covers at least this fraction rank before the others
+        (in simulation, grasps that only touch at a groove's rim turn in the hand more
+        often; they are kept for parts that offer nothing better).
     coverage_distance : float, metres
     merge_distance : float, metres
     merge_angle_deg : float
@@ -104,6 +108,7 @@ class PlanConfig:
     clearance: float = 0.00025
     collision_tolerance: float = 0.0005
     min_coverage: float = 0.0
+    preferred_coverage: float = 0.15
     coverage_distance: float = 0.0015
     merge_distance: float = 0.002
     merge_angle_deg: float = 10.0
@@ -127,6 +132,7 @@ class PlanConfig:
             ("clearance", self.clearance >= 0),
             ("collision_tolerance", self.collision_tolerance >= 0),
             ("min_coverage", 0 <= self.min_coverage <= 1),
+            ("preferred_coverage", 0 <= self.preferred_coverage <= 1),
             ("coverage_distance", self.coverage_distance > 0),
             ("grip_force", self.grip_force > 0), ("hold_safety", self.hold_safety >= 1),
             ("friction", self.friction > 0), ("density", self.density > 0),
@@ -360,7 +366,8 @@ class Planner:
         ranked = rank_grasps(records, min_coverage=cfg.min_coverage,
                              merge_distance=cfg.merge_distance,
                              merge_angle_deg=cfg.merge_angle_deg,
-                             max_hold_force=cfg.grip_force / cfg.hold_safety, rank_by=cfg.rank_by)
+                             max_hold_force=cfg.grip_force / cfg.hold_safety, rank_by=cfg.rank_by,
+                             preferred_coverage=cfg.preferred_coverage)
         plan_s = time.perf_counter() - t0
         log.info("planned %d samples in %.3f s: %d collision-free, %d executable after merging",
                  cfg.samples, plan_s, sum(r.collision_free for r in records), len(ranked))
@@ -398,12 +405,15 @@ def dense_surface_samples(mesh: object, spacing: float, *, seed: int = 0) -> Arr
 
 def rank_grasps(records: list[Grasp], *, min_coverage: float, merge_distance: float,
                 merge_angle_deg: float, max_hold_force: float = float("inf"),
-                rank_by: str = "fit") -> list[Grasp]:
-    """Executable grasps, least predicted holding force first (``rank_by="hold"``; ties by
-    fit error) or least fit error first (``"fit"``), each dropped if a better one lies
-    within ``merge_distance`` and ``merge_angle_deg``."""
-    def key(r: Grasp) -> tuple[float, float]:
-        return (r.hold_force, r.fit_error) if rank_by == "hold" else (r.fit_error, r.hold_force)
+                rank_by: str = "fit", preferred_coverage: float = 0.0) -> list[Grasp]:
+    """Executable grasps: those whose every finger covers ``preferred_coverage`` first,
+    then the others; within each, least fit error first (``rank_by="fit"``, the paper's;
+    ties by holding force) or least predicted holding force first (``"hold"``). Each is
+    dropped if a better one lies within ``merge_distance`` and ``merge_angle_deg``."""
+    def key(r: Grasp) -> tuple[bool, float, float]:
+        tier = not bool(np.all(r.coverage >= preferred_coverage))
+        return ((tier, r.hold_force, r.fit_error) if rank_by == "hold"
+                else (tier, r.fit_error, r.hold_force))
 
     good = sorted((r for r in records if r.executable(min_coverage,
                                                       max_hold_force=max_hold_force)), key=key)
