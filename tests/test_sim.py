@@ -299,6 +299,56 @@ def test_report_is_deterministic_and_bad_grasps_do_not_stop_it(
     assert keys <= set(data["grasps"][0]) and data["grasps"][1]["slip_mm"] is None
 
 
+def test_report_keeps_the_pose_after_the_lift(groove: Gripper, cylinder_file: Path,
+                                             cache: Path) -> None:
+    T, q = aligned_grasp(groove)
+    inside = T.copy()
+    inside[2, 3] -= 0.02  # palm 1 cm into the cylinder: not simulated
+    report = simulate_grasps(grasps_doc(groove, cylinder_file, [(T, q), (inside, q)]),
+                             cache=str(cache), margin=False)
+    held, failed = report.grasps
+    assert held.success and not failed.success
+    end = np.asarray(held.lift.object2gripper_end)
+    planned = np.linalg.inv(T)  # object in the gripper frame as planned
+    assert np.linalg.norm(end[:3, 3] - planned[:3, 3]) < 1e-3  # it held: within 1 mm
+    assert np.allclose(end[:3, :3], planned[:3, :3], atol=0.02)
+    assert np.allclose(end[3], [0, 0, 0, 1])
+    assert held.lift.joints_end is not None and abs(held.lift.joints_end[0] - q[0]) < 1e-3
+    assert failed.lift.object2gripper_end is None and failed.lift.joints_end is None
+    entries = report_dict(report)["grasps"]
+    assert np.allclose(entries[0]["object2gripper_end"], end)
+    assert list(entries[0]["joints_end"]) == list(groove.joint_names)
+    assert entries[1]["object2gripper_end"] is None
+
+
+def test_picture_of_the_simulated_grasps(groove: Gripper, cylinder_file: Path, cache: Path,
+                                         tmp_path: Path) -> None:
+    Image = pytest.importorskip("PIL.Image")
+    from isfgrasp.sim import render_sim_grasps
+    from isfgrasp.sim.image import sim_figure
+
+    T, q = aligned_grasp(groove)
+    inside = T.copy()
+    inside[2, 3] -= 0.02
+    doc = grasps_doc(groove, cylinder_file, [(T, q), (inside, q), (T, np.array([0.5]))])
+    doc["grasps"][2]["joints"] = {"finger_joint": 0.5}  # outside the limits
+    report = simulate_grasps(doc, cache=str(cache), margin=False)
+    assert [g.success for g in report.grasps] == [True, False, False]
+    path = render_sim_grasps(tmp_path / "new" / "sim.png", report)  # gripper, object: report
+    assert path.stat().st_size > 0 and not list(path.parent.glob(".*tmp"))
+    with Image.open(path) as im:
+        assert im.format == "PNG" and im.size[0] > 600 and im.size[1] > 300
+        im.verify()
+    fig = sim_figure(report, groove, cylinder())
+    assert len(fig.axes) == 3  # one panel per grasp, failed ones too
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[0].startswith("rank 1: holds\nslip ")
+    assert titles[1].startswith("rank 2: fails") and "in collision" in titles[1]
+    assert titles[2].startswith("rank 3: fails") and "joint 'finger_joint' = 0.5" in titles[2]
+    for ax in fig.axes:  # every panel draws the hand and the object
+        assert ax.collections and len(ax.collections[0].get_facecolors()) > 100
+
+
 def test_grasps_file_from_another_gripper(groove: Gripper, cylinder_file: Path,
                                           tmp_path: Path) -> None:
     T, q = aligned_grasp(groove)
@@ -336,10 +386,12 @@ def test_cli_simulate(groove: Gripper, cylinder_file: Path, cache: Path, tmp_pat
     T, q = crossed_grasp(groove)
     grasps = tmp_path / "grasps.json"
     grasps.write_text(json.dumps(grasps_doc(groove, cylinder_file, [(T, q)])))
-    out = tmp_path / "report.json"
-    assert main(["simulate", str(grasps), "--top", "1", "-o", str(out)]) == 0
+    out, png = tmp_path / "report.json", tmp_path / "sim.png"
+    assert main(["simulate", str(grasps), "--top", "1", "-o", str(out), "--image",
+                 str(png)]) == 0
     report = json.loads(out.read_text())
     assert report["format"] == "isfgrasp.simreport/1" and report["grasps"][0]["success"]
+    assert png.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
     assert "1 of 1 grasps hold" in capsys.readouterr().err
     missing = tmp_path / "nothing.json"
     assert main(["simulate", str(missing)]) == 2

@@ -159,6 +159,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
+    s.add_argument("--image", type=Path, help="also write a PNG of the grasps after the lift")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
     return ap
 

@@ -10,6 +10,7 @@ run, not on import. Modules:
 - :mod:`~isfgrasp.sim.lift`: the test of one grasp and its force margin by bisection.
 - :mod:`~isfgrasp.sim.simulate`: every grasp of a grasps file.
 - :mod:`~isfgrasp.sim.report`: the ``isfgrasp.simreport/1`` JSON report.
+- :mod:`~isfgrasp.sim.image`: a PNG of the grasps at the end of the lift test.
 
 Example::
 
@@ -34,6 +35,7 @@ _EXPORTS = {
     "SimModel": "mjcf", "build_model": "mjcf",
     "ConvexDecomposition": "decomposition", "decompose": "decomposition",
     "convex_fill": "decomposition",
+    "render_sim_grasps": "image",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,7 +1,9 @@
 """``isfgrasp simulate``: the command over :func:`isfgrasp.sim.simulate_grasps`.
 
 The parser lives in :mod:`isfgrasp.cli`; this module runs the parsed arguments, prints
-one line per grasp (progress) and a summary, and writes the JSON report.
+one line per grasp (progress) and a summary, and writes the JSON report and, with
+``--image PATH``, a PNG of every simulated grasp at the end of the lift test
+(:func:`isfgrasp.sim.image.render_sim_grasps`).
 """
 
 from __future__ import annotations
@@ -44,9 +46,15 @@ def simulate_command(args: argparse.Namespace) -> int:
         margin=not getattr(args, "no_margin", False),
     )
     path = write_sim_report(report, args.output)
+    image = getattr(args, "image", None)
+    if image is not None:
+        from .image import render_sim_grasps
+
+        image = render_sim_grasps(image, report, gripper=args.gripper)
     ok = sum(g.success for g in report.grasps)
     _say(f"{ok} of {len(report.grasps)} grasps hold at {report.config.grip_force:g} N "
-         f"({'table' if report.table else 'floating'}); report: {path}")
+         f"({'table' if report.table else 'floating'}); report: {path}"
+         + (f", picture: {image}" if image is not None else ""))
     for note in report.notes:
         _say(f"note: {note}")
     return 0

@@ -54,6 +54,12 @@ class LiftResult:
         Wall-clock time of the bisection.
     fingers_touching : tuple of bool
     penetration_mm : float
+    object2gripper_end : tuple of 4 rows of 4 floats, or None
+        From the trial at the operating force: the object frame's pose in the hand base
+        frame (translation in metres) at the end of the lift test, or where it stopped;
+        None when nothing was simulated.
+    joints_end : tuple of float, or None
+        The hand's actuated joint values at that moment (``gripper.joint_names`` order).
     """
 
     success: bool
@@ -69,6 +75,8 @@ class LiftResult:
     margin_time_s: float = 0.0
     fingers_touching: tuple[bool, ...] = ()
     penetration_mm: float = 0.0
+    object2gripper_end: tuple[tuple[float, ...], ...] | None = None
+    joints_end: tuple[float, ...] | None = None
 
 
 def force_margin(sm: SimModel, setup: GraspSetup, *, config: SimConfig, table: bool = False,
@@ -176,4 +184,7 @@ def lift_test(sm: SimModel, setup: GraspSetup, *, config: SimConfig, table: bool
         sim_time_s=trial.sim_time_s, grip_force_n=trial.grip_force_n, reason=trial.reason,
         notes=tuple(notes), margin_trials=trials, margin_time_s=margin_time,
         fingers_touching=trial.fingers_touching, penetration_mm=trial.penetration_mm,
+        object2gripper_end=None if trial.object2gripper is None else
+        tuple(tuple(float(x) for x in row) for row in trial.object2gripper),
+        joints_end=None if trial.joints is None else tuple(float(x) for x in trial.joints),
     )

@@ -150,6 +150,22 @@ class SimModel:
                         self.joint_multiplier * qa[np.maximum(self.joint_actuated, 0)]
                         + self.joint_offset, 0.0)
 
+    def actuated_values(self, joint_values: ArrayLike) -> Array:
+        """``(k,)`` actuated values from the value of every hand joint (n,), read off each
+        DOF's master joint (the first it drives with multiplier 1 and offset 0, else the
+        first it drives); the inverse of :meth:`joint_values` when the mimics hold."""
+        v = np.asarray(joint_values, dtype=np.float64)
+        q = np.zeros(self.gripper.table.n_actuated)
+        for a in range(len(q)):
+            driven = np.flatnonzero((self.joint_actuated == a) & (self.joint_multiplier != 0))
+            if not len(driven):
+                continue
+            plain = [j for j in driven
+                     if self.joint_multiplier[j] == 1.0 and self.joint_offset[j] == 0.0]
+            m = plain[0] if plain else int(driven[0])
+            q[a] = (v[m] - self.joint_offset[m]) / self.joint_multiplier[m]
+        return q
+
 
 def link_parents(table: KinematicTable) -> list[int]:
     """Parent link index of every link (``-1`` for the base), from the chains.

@@ -13,7 +13,14 @@ One JSON document (UTF-8)::
      "notes": [...],
      "grasps": [{"rank": 1, "success": true, "force_margin_n": 0.42, "slip_mm": 0.8,
                  "slip_deg": 1.2, "closing_motion_mm": 0.3, "sim_time_s": 0.5,
-                 "grip_force_n": 10.0, "reason": null, "notes": [], ...}, ...]}
+                 "grip_force_n": 10.0, "reason": null, "notes": [], ...,
+                 "object2gripper_end": [[...4...], ...4 rows...],
+                 "joints_end": {"finger_joint": 0.0093}}, ...]}
+
+``object2gripper_end`` is the object frame's pose in the hand base frame (row-major 4x4,
+translation in metres) at the end of the lift test at the operating force, or where that
+trial stopped; ``joints_end`` the hand's joint values then. Both are null when nothing was
+simulated (the start pose was rejected).
 
 Lengths in millimetres where a key says ``_mm``, forces in newtons, times in seconds;
 values that could not be measured are ``null``. Everything except the wall-clock times
@@ -26,7 +33,7 @@ import dataclasses
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -52,10 +59,17 @@ class GraspSimResult:
     rank : int
         The grasp's rank in the grasps file.
     lift : LiftResult
+    planned_pose : (4, 4) float or None
+        The grasps file's gripper pose in the object frame (None if unreadable); not
+        written to the report (it is in the grasps file), kept for pictures.
+    planned_joints : (k,) float or None
+        The grasps file's joint values (``gripper.joint_names`` order), likewise.
     """
 
     rank: int
     lift: LiftResult
+    planned_pose: np.ndarray | None = field(default=None, repr=False, compare=False)
+    planned_joints: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -86,6 +100,8 @@ class SimReport:
         Per link (and ``"object"``): method, threshold, parts, fill_mm, passed.
     finger_links : tuple of str
         Link of each finger, the keys of ``fingers_touching``.
+    joint_names : tuple of str
+        The gripper's actuated joints, the keys of ``joints_end``.
     notes : tuple of str
     model_s, total_s : float
         Wall-clock time to build the model, and of the whole call.
@@ -102,6 +118,7 @@ class SimReport:
     config: SimConfig
     decomposition: dict[str, dict[str, Any]]
     finger_links: tuple[str, ...] = ()
+    joint_names: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     model_s: float = 0.0
     total_s: float = 0.0
@@ -137,6 +154,9 @@ def report_dict(report: SimReport, *, timing: bool = True) -> dict[str, Any]:
         entry: dict[str, Any] = {"rank": g.rank}
         entry.update(lift)
         entry["fingers_touching"] = dict(zip(fingers, g.lift.fingers_touching, strict=True))
+        joints = g.lift.joints_end
+        if joints is not None and len(report.joint_names) == len(joints):
+            entry["joints_end"] = dict(zip(report.joint_names, joints, strict=True))
         if not timing:
             for key in _TIMING_KEYS:
                 entry.pop(key)

@@ -124,6 +124,25 @@ def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarr
     return surface[near] if near.any() else None
 
 
+def _planned(entry: Mapping[str, Any], joint_names: tuple[str, ...]
+             ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A grasps-file entry's pose (4, 4) and joints (k,), each None if unreadable."""
+    pose = q = None
+    try:
+        pose = np.asarray(entry["pose"], dtype=np.float64).reshape(4, 4)
+        if not np.all(np.isfinite(pose)):
+            pose = None
+    except (KeyError, TypeError, ValueError):
+        pass
+    try:
+        q = np.array([float(entry["joints"][n]) for n in joint_names])
+        if not np.all(np.isfinite(q)):
+            q = None
+    except (KeyError, TypeError, ValueError):
+        pass
+    return pose, q
+
+
 def _failed(reason: str, n_fingers: int) -> LiftResult:
     nan = float("nan")
     return LiftResult(success=False, force_margin_n=None, slip_mm=nan, slip_deg=nan,
@@ -264,6 +283,7 @@ def simulate_grasps(
     results: list[GraspSimResult] = []
     for i, e in enumerate(entries):
         rank = int(e.get("rank", i + 1)) if isinstance(e.get("rank", i + 1), int) else i + 1
+        planned_pose, planned_q = _planned(e, g.joint_names)
         try:
             joints = e.get("joints") or {}
             if set(joints) != names:
@@ -279,7 +299,7 @@ def simulate_grasps(
             if not isinstance(exc, InputError | ValueError):
                 logger.warning("grasp rank %s: %s", rank, exc, exc_info=True)
             lift = _failed(f"cannot simulate: {exc}", len(g.fingers))
-        results.append(GraspSimResult(rank, lift))
+        results.append(GraspSimResult(rank, lift, planned_pose, planned_q))
         if progress is not None:
             progress(i, len(entries), results[-1])
 
@@ -292,6 +312,7 @@ def simulate_grasps(
         grasps=tuple(results), grasps_file=source, object_path=str(path.resolve()),
         scale=factor, object_mass_kg=sm.object_mass, gripper_name=g.name,
         gripper_path=gripper_path, table=table, config=cfg, decomposition=decomposition,
-        finger_links=tuple(f.link for f in g.fingers), notes=tuple(notes), model_s=model_s,
+        finger_links=tuple(f.link for f in g.fingers), joint_names=tuple(g.joint_names),
+        notes=tuple(notes), model_s=model_s,
         total_s=time.perf_counter() - t_start,
     )

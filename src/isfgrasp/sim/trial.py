@@ -21,7 +21,8 @@ Protocol of one trial at grip force ``F`` (all times and distances in :class:`Si
 4. Slip: the object's pose relative to the hand base at the end versus after closing
    (centre of mass displacement, mm; rotation angle, degrees). The grasp holds if the
    object still touches the hand and both slips are within ``max_slip_mm`` /
-   ``max_slip_deg``.
+   ``max_slip_deg``. The object's pose in the hand base frame and the hand's joints at
+   the end (or where the trial stopped) are kept, for pictures.
 
 MuJoCo is deterministic, and every trial starts from a reset state with all per-trial
 model fields set, so the same input gives bit-identical results.
@@ -80,6 +81,12 @@ class TrialResult:
         Wall-clock time of the trial.
     simulated_s : float
         Simulated time.
+    object2gripper : (4, 4) float or None
+        Pose of the object frame in the hand base frame at the end of the trial, or
+        where it stopped (translation in metres); None when nothing was simulated (the
+        start pose was rejected).
+    joints : (k,) float or None
+        The hand's actuated joint values at that moment (``gripper.joint_names`` order).
     """
 
     held: bool
@@ -92,6 +99,8 @@ class TrialResult:
     penetration_mm: float
     sim_time_s: float
     simulated_s: float
+    object2gripper: Array | None = None
+    joints: Array | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,7 +222,7 @@ def setup_grasp(sm: SimModel, gripper2object: ArrayLike, q: ArrayLike, *,
     bad = (qa < lo - 1e-9) | (qa > hi + 1e-9)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"joint '{g.joint_names[k]}' = {qa[k]!r} is outside its limits "
+        raise InputError(f"joint '{g.joint_names[k]}' = {float(qa[k])!r} is outside its limits "
                          f"[{lo[k]}, {hi[k]}].", fix="re-plan with this gripper.")
     # open each actuated DOF by open_margin of finger travel
     signed, count = closing_gains(g, qa)
@@ -297,6 +306,13 @@ class _Sim:
         com = Rg.T @ (d.xipos[sm.object_body] - d.xpos[sm.base_body])
         return com, Rg.T @ d.xmat[sm.object_body].reshape(3, 3)
 
+    def object2gripper(self) -> Array:
+        """Pose (4, 4) of the object frame in the hand base frame, metres."""
+        d, sm = self.data, self.sm
+        Rg = d.xmat[sm.base_body].reshape(3, 3)
+        return make_pose(Rg.T @ d.xmat[sm.object_body].reshape(3, 3),
+                         Rg.T @ (d.xpos[sm.object_body] - d.xpos[sm.base_body]))
+
     def contacts(self) -> tuple[set[int], float, float]:
         """Hand bodies touching the object, deepest hand-object and hand-table penetration."""
         d, sm = self.data, self.sm
@@ -333,8 +349,11 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
     def result(held: bool, reason: str | None, slip: tuple[float, float] = (math.nan, math.nan),
                closing: float = math.nan, touching: tuple[bool, ...] = (False,) * nf,
                pen: float = 0.0) -> TrialResult:
+        ran = d.time > 0.0
         return TrialResult(held, float(force), slip[0], slip[1], closing, reason, touching, pen,
-                           time.perf_counter() - wall, float(d.time))
+                           time.perf_counter() - wall, float(d.time),
+                           sim.object2gripper() if ran else None,
+                           sm.actuated_values(d.qpos[sm.joint_qpos]) if ran else None)
 
     _, pen, table_pen = sim.contacts()
     if table_pen > cfg.penetration_tol:
