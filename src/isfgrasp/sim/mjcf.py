@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._kinematics import JOINT_FIXED, JOINT_PRISMATIC, KinematicTable
 from ..errors import GripperFormatError, InputError
 from ..frames import quaternion_xyzw_from_matrix
+from ..hold import mass_properties
 from ._deps import require_mujoco
 from .config import SimConfig
 from .decomposition import ConvexDecomposition, decompose
@@ -204,32 +205,6 @@ def _same_entry(t: KinematicTable, a: int, b: int) -> bool:
     return bool(np.array_equal(t.origins[a], t.origins[b]) and np.array_equal(t.axes[a], t.axes[b])
                 and t.types[a] == t.types[b] and t.actuated[a] == t.actuated[b]
                 and t.multiplier[a] == t.multiplier[b] and t.offset[a] == t.offset[b])
-
-
-def mass_properties(mesh: trimesh.Trimesh | None, density: float,
-                    mass: float | None = None) -> tuple[float, Array, Array]:
-    """``(mass kg, com (3,), inertia (3, 3) about the com)`` of a solid mesh.
-
-    A mesh that is not watertight is replaced by its convex hull; no mesh gives a 1 g
-    point-like body. ``mass`` overrides the density.
-    """
-    if mesh is None or len(mesh.faces) == 0:
-        m = 1e-3 if mass is None else mass
-        return m, np.zeros(3), np.eye(3) * 1e-9
-    solid = _outward(mesh)
-    if not (solid.is_watertight and solid.volume > 0):
-        solid = mesh.convex_hull
-    volume = float(solid.volume)
-    if not volume > 0:
-        m = 1e-3 if mass is None else mass
-        return m, np.asarray(mesh.centroid, dtype=np.float64), np.eye(3) * 1e-9
-    m = density * volume if mass is None else float(mass)
-    com = np.asarray(solid.center_mass, dtype=np.float64)
-    inertia = np.asarray(solid.moment_inertia, dtype=np.float64) * (m / volume)  # unit density
-    w = np.linalg.eigvalsh(inertia)
-    if w.min() < 1e-12:
-        inertia = inertia + np.eye(3) * (1e-12 - min(w.min(), 0.0))
-    return m, com, inertia
 
 
 def _outward(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
