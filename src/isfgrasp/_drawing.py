@@ -232,33 +232,13 @@ class GraspGeometry:
             self.patches.append(Drawable(v, f, PATCH_RGBA, cull=False, face_rgba=face_rgba))
         self.object_g = apply_mm(self.object2gripper, cache.points)
         self.centre_g = gripper.contact_center(q) * 1e3
-        a = gripper.approach
-        try:
-            c = gripper.closing_axis(q)
-        except InputError:  # one finger: any axis across the approach
-            c = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        side = np.cross(a, c)
-        if np.linalg.norm(side) < 1e-9:
-            side = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        side = side / np.linalg.norm(side)
-        d = (self.object_g - self.centre_g) @ side
-        if np.sum(np.clip(d, 0, None)) > np.sum(np.clip(-d, 0, None)):
-            side = -side  # look from the side with less object in front
+        side, self.view3d = gripper_view(gripper, q, self.object_g)
         self.section_normal = side
-        up = -a
+        up = -np.asarray(gripper.approach, dtype=np.float64)
         self.section_axes = (np.cross(up, side), up)
-        turn, tilt = math.radians(15.0), math.radians(20.0)
-        across = np.cross(a, side)
-        eye = math.cos(turn) * side + math.sin(turn) * across
-        eye = math.cos(tilt) * eye + math.sin(tilt) * a  # a little from the fingertip side
-        self.view3d = View.looking(eye, up)
-        # box: the gripper, and the object as far as half the gripper's size around it
         lo_g = np.min([m.bounds[0] for m in self.link_meshes_g.values()], axis=0)
         hi_g = np.max([m.bounds[1] for m in self.link_meshes_g.values()], axis=0)
-        lo_o, hi_o = self.object_g.min(axis=0), self.object_g.max(axis=0)
-        pad = 0.5 * float(np.max(hi_g - lo_g))
-        self.box = (np.maximum(np.minimum(lo_g, lo_o), lo_g - pad),
-                    np.minimum(np.maximum(hi_g, hi_o), hi_g + pad))
+        self.box = view_box(lo_g, hi_g, self.object_g)
 
     def touching(self, points_mm: Array) -> NDArray[np.bool_]:
         """Which gripper-frame points (mm) lie within the coverage distance of the
@@ -430,3 +410,34 @@ def cluster_vertices(v: Array, f: NDArray[np.int64], h: float) -> tuple[Array, N
         _, first = np.unique(np.sort(nf, axis=1), axis=0, return_index=True)
         nf = nf[np.sort(first)]
     return nv, nf
+
+
+def gripper_view(gripper: Gripper, q: Array, object_mm: Array) -> tuple[Array, View]:
+    """``(side, view)`` of a grasp in the gripper frame (mm): ``side`` the unit axis across
+    closing and approach, pointing to the side with less of ``object_mm`` in front of the
+    contact centre; the view looks along it, 15 degrees round and 20 degrees from the
+    fingertips, palm up."""
+    a = np.asarray(gripper.approach, dtype=np.float64)
+    try:
+        c = gripper.closing_axis(q)
+    except InputError:  # one finger: any axis across the approach
+        c = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side = np.cross(a, c)
+    if np.linalg.norm(side) < 1e-9:
+        side = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side = side / np.linalg.norm(side)
+    d = (object_mm - gripper.contact_center(q) * 1e3) @ side
+    if np.sum(np.clip(d, 0, None)) > np.sum(np.clip(-d, 0, None)):
+        side = -side  # look from the side with less object in front
+    turn, tilt = math.radians(15.0), math.radians(20.0)
+    eye = math.cos(turn) * side + math.sin(turn) * np.cross(a, side)
+    eye = math.cos(tilt) * eye + math.sin(tilt) * a  # a little from the fingertip side
+    return side, View.looking(eye, -a)
+
+
+def view_box(lo_g: Array, hi_g: Array, object_mm: Array) -> tuple[Array, Array]:
+    """The box drawn: the gripper's (``lo_g``, ``hi_g``), grown to take in the object as
+    far as half the gripper's size around it."""
+    pad = 0.5 * float(np.max(hi_g - lo_g))
+    return (np.maximum(np.minimum(lo_g, object_mm.min(axis=0)), lo_g - pad),
+            np.minimum(np.maximum(hi_g, object_mm.max(axis=0)), hi_g + pad))

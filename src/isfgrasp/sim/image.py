@@ -42,12 +42,13 @@ from .._drawing import (
     PATCH_RGBA,
     TOUCH_RGB,
     Drawable,
-    View,
     apply_mm,
     decimate,
     draw_triangles,
+    gripper_view,
     set_box,
     style_axes,
+    view_box,
 )
 from ..errors import InputError
 
@@ -174,33 +175,11 @@ def _draw_panel(ax: Any, result: GraspSimResult, gripper: Gripper, shapes: _Shap
         face_rgba = np.where(touch[:, None], (*TOUCH_RGB, 1.0), PATCH_RGBA)
         patches.append(Drawable(vg, f, PATCH_RGBA, cull=False, face_rgba=face_rgba))
 
-    # camera as in render_scene: along the base axis across closing and approach, from
-    # the side with less object in front, 20 deg from the fingertips, 15 deg round
-    a = np.asarray(gripper.approach, dtype=np.float64)
-    try:
-        c = gripper.closing_axis(q)
-    except InputError:  # one finger: any axis across the approach
-        c = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side = np.cross(a, c)
-    if np.linalg.norm(side) < 1e-9:
-        side = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side = side / np.linalg.norm(side)
-    centre = gripper.contact_center(q) * 1e3
+    # camera and box as in render_scene
     obj_v = apply_mm(T, shapes.object.vertices)
-    off = (obj_v - centre) @ side
-    if np.sum(np.clip(off, 0, None)) > np.sum(np.clip(-off, 0, None)):
-        side = -side
-    turn, tilt = math.radians(15.0), math.radians(20.0)
-    eye = math.cos(turn) * side + math.sin(turn) * np.cross(a, side)
-    eye = math.cos(tilt) * eye + math.sin(tilt) * a
-    view = View.looking(eye, -a)
-
-    # box: the gripper, and the object as far as half the gripper's size around it
-    every = np.vstack([d.vertices for d in links] or [centre[None]])
-    lo_g, hi_g = every.min(axis=0), every.max(axis=0)
-    pad = 0.5 * float(np.max(hi_g - lo_g))
-    lo = np.maximum(np.minimum(lo_g, obj_v.min(axis=0)), lo_g - pad)
-    hi = np.minimum(np.maximum(hi_g, obj_v.max(axis=0)), hi_g + pad)
+    _, view = gripper_view(gripper, q, obj_v)
+    every = np.vstack([d.vertices for d in links] or [gripper.contact_center(q)[None] * 1e3])
+    lo, hi = view_box(every.min(axis=0), every.max(axis=0), obj_v)
     o = shapes.object
     keep = np.all((obj_v[o.faces].mean(axis=1) >= lo) & (obj_v[o.faces].mean(axis=1) <= hi),
                   axis=1)
