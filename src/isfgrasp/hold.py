@@ -80,10 +80,6 @@ class Contacts:
     velocity: list[Array]
     drive: Array
 
-    @property
-    def counts(self) -> Array:
-        return np.array([len(p) for p in self.points], dtype=np.int64)
-
 
 def _tangents(n: Array) -> tuple[Array, Array]:
     a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
@@ -221,8 +217,10 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
     centres = g.contact_centroids(q)
     inward_motion = np.zeros(k)
     drive = np.zeros(k)
+    centroid_jac = []  # (3, k) per finger, base frame
     for fi, f in enumerate(g.fingers):
-        Jc = g.table.point_jacobian(f.link_index, q, f.centroid[None, :])[0]  # (3, k)
+        Jc = g.table.point_jacobian(f.link_index, q, f.centroid[None, :])[0]
+        centroid_jac.append(Jc)
         if len(g.fingers) > 1:
             inward = centres.mean(axis=0) - centres[fi]
         else:
@@ -231,7 +229,7 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
         drive += np.linalg.norm(Jc, axis=0)
     sign = np.where(inward_motion >= 0, 1.0, -1.0)
     pts, nrm, vel = [], [], []
-    for f in g.fingers:
+    for f, Jc in zip(g.fingers, centroid_jac, strict=True):
         slot = int(np.flatnonzero(geo.links == f.link_index)[0])
         rows = np.flatnonzero(geo.sample_link == slot)
         sd, d, nn = collider.link_sample_distances(T, q, rows=rows)
@@ -242,9 +240,8 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
                       g.table.point_jacobian(f.link_index, q, local)) * sign[None, None, :]
         # How fast each point approaches the surface as the finger closes, relative to the
         # patch centroid's speed: 1 face-on, 0 for a wall along the motion, < 0 behind.
-        Jc = g.table.point_jacobian(f.link_index, q, f.centroid[None, :])[0] @ sign
         approach = -np.einsum("mi,mi->m", n, J.sum(axis=2)) / max(
-            float(np.linalg.norm(R @ Jc)), 1e-12)
+            float(np.linalg.norm(Jc @ sign)), 1e-12)
         on = sd[near] <= distance * np.maximum(approach, MIN_APPROACH)
         world = transform_points(T @ poses[f.link_index], local[on])
         pts.append(np.ascontiguousarray(world - sd[near[on], None] * n[on]))

@@ -4,9 +4,10 @@ ranking.
 For each of ``samples`` draws: choose the k-means centre of least average regret, a
 random orientation, run ISF from there, settle the fingers onto the surface (see
 :mod:`isfgrasp.quality`), check the whole posed gripper for collision, measure each
-finger's coverage, and update the regret with the ISF error and the collision penalty.
-Grasps that are collision-free and whose every finger covers at least ``min_coverage``
-of its patch are ranked by fit error, near-duplicates merged.
+finger's coverage and the grip force it needs to hold the part (:mod:`isfgrasp.hold`),
+and update the regret with the ISF error and the collision penalty. Grasps that are
+collision-free, oppose, and need at most ``grip_force / hold_safety`` are ranked (those
+covering ``preferred_coverage`` first, then by fit error), near-duplicates merged.
 """
 
 from __future__ import annotations
