@@ -167,6 +167,53 @@ def test_groove_keeps_its_shape(groove: Gripper, cache: Path) -> None:
             assert np.array_equal(v1, v2) and np.array_equal(f1, f2)
 
 
+def bumpy_sphere() -> trimesh.Trimesh:
+    """R 20 mm sphere with +-0.8 mm bumps: its convex hull bridges every dip."""
+    base = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    u = np.asarray(base.vertices)
+    bump = 1.0 + 0.04 * np.sin(6 * np.arctan2(u[:, 1], u[:, 0])) * np.sin(6 * np.arccos(u[:, 2]))
+    return trimesh.Trimesh(u * (0.02 * bump)[:, None], base.faces)
+
+
+def test_shell_keeps_a_bumpy_surface_exactly(tmp_path: Path) -> None:
+    from isfgrasp.sim.decomposition import _inside, _SurfaceProbe
+
+    mesh = bumpy_sphere()
+    surface, _ = trimesh.sample.sample_surface(mesh, 40000, seed=1)
+    region = surface[surface[:, 2] > 0.016]  # a cap: where a finger would touch
+    hull = mesh.convex_hull
+    assert convex_fill(mesh, [(hull.vertices, hull.faces)], region) > 3e-4
+    dec = decompose(mesh, region_points=region, thresholds=(), cache=str(tmp_path))
+    assert dec.method.endswith("+shell") and dec.passed and dec.fill_m <= 1e-4
+    shelled = _SurfaceProbe(mesh, region, radius=0.003, spacing=1e-4, seed=0).face_ids
+    # convex bumps share prisms: far fewer parts than triangles kept
+    assert len(dec.parts) < 0.5 * len(shelled)
+    cap_faces = np.flatnonzero(mesh.triangles_center[:, 2] > 0.017)
+
+    def inside_any(points: np.ndarray) -> np.ndarray:
+        return np.any([_inside(p, points) for p in dec.parts], axis=0)
+
+    # independent check on the original triangles of the cap: just below the surface is
+    # solid, 0.1 mm above it is free (no part bridges a dip), to the triangles
+    p, fi = trimesh.sample.sample_surface(mesh.submesh([cap_faces], append=True), 3000, seed=2)
+    n = mesh.submesh([cap_faces], append=True).face_normals[fi]
+    assert inside_any(p - 2e-5 * n).all()
+    assert not inside_any(p + 1e-4 * n).any()
+    # exact cross-check as for the groove: part points near the cap never stick out
+    rng = np.random.default_rng(0)
+    points = []
+    for v, faces in dec.parts:
+        q, _ = trimesh.sample.sample_surface(trimesh.Trimesh(v, faces, process=False), 200,
+                                             seed=int(rng.integers(1 << 30)))
+        points.append(q[q[:, 2] > 0.018])
+    outside = -trimesh.proximity.signed_distance(mesh, np.vstack(points))
+    assert outside.max() <= 1e-4, outside.max()
+    # away from the region the solid is still there (the hull, only pushed back at the cap)
+    far = surface[surface[:, 2] < -0.01]
+    far_n = far / np.linalg.norm(far, axis=1, keepdims=True)
+    assert inside_any(far - 2e-5 * far_n).all()
+
+
 def test_coacd_parts_are_cached(tmp_path: Path) -> None:
     pytest.importorskip("coacd")
     from isfgrasp.sim.decomposition import coacd_parts

@@ -15,7 +15,8 @@ class SimConfig:
     """Physics and protocol of one lift test. Lengths in metres, times in seconds.
 
     The contact and solver settings are those a probe on MuJoCo 4.0.1 found stable and
-    insensitive to the step size (issue 3).
+    insensitive to the step size (issue 3), plus MuJoCo's noslip post-processing, which
+    removes the creep of its soft friction constraints below the friction limit.
 
     Attributes
     ----------
@@ -35,6 +36,15 @@ class SimConfig:
         gravity-compensated and welded to its target, so this hardly matters.
     timestep : float, s
         Integration step (0.002; 0.001-0.002 gave the same results).
+    noslip_iterations : int
+        Iterations of MuJoCo's noslip solver (10; 0 turns it off). MuJoCo's friction is a
+        soft constraint: a contact loaded below its friction limit still creeps, slowly,
+        in proportion to the tangential load, independent of the normal force. A part
+        held far from its centre of mass then turns in the hand during a hold at any grip
+        force (measured: the hand's rank-1 grasp of issue 3 crept 4 mm at 40 N over 1 s
+        and 10 mm at 10 N over 3 s; with noslip 0.6 mm at both, and the same at 5, 10 and
+        30 iterations). Static friction does not creep, so the test turns creep off;
+        sliding beyond the friction limit is unchanged.
     solref : (float, float)
         Contact time constant (s) and damping ratio (0.004, 1).
     solimp : (float, float, float)
@@ -93,6 +103,7 @@ class SimConfig:
     object_mass: float | None = None
     link_density: float = 2700.0
     timestep: float = 0.002
+    noslip_iterations: int = 10
     solref: tuple[float, float] = (0.004, 1.0)
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     open_margin: float = 0.001
@@ -126,7 +137,7 @@ class SimConfig:
             If a value is not finite, or not positive where it must be.
         """
         may_be_zero = {"torsional_friction", "open_margin", "shake_angle", "hold_time",
-                       "gravity_time", "table_drop"}
+                       "gravity_time", "table_drop", "noslip_iterations"}
         for f in fields(self):
             value = getattr(self, f.name)
             if value is None:
@@ -140,6 +151,10 @@ class SimConfig:
                         f"SimConfig.{f.name} must be positive, got {value!r}",
                         fix="use the default or a positive value",
                     )
+        if not isinstance(self.noslip_iterations, int) or isinstance(self.noslip_iterations,
+                                                                      bool):
+            raise InputError(f"SimConfig.noslip_iterations must be a whole number, got "
+                             f"{self.noslip_iterations!r}", fix="use e.g. 10, or 0 for off")
         if self.margin_min_ratio >= 1.0:
             raise InputError(
                 f"SimConfig.margin_min_ratio must be below 1, got {self.margin_min_ratio!r}"

@@ -30,6 +30,7 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
+from scipy.spatial import ConvexHull, QhullError
 
 from ._deps import require_coacd
 
@@ -53,7 +54,7 @@ IntArray = NDArray[np.int64]
 #: minutes; the cut hull leaves < 0.001 mm with 13 / 11 parts and needs no CoACD.
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.05, 0.02)
 
-_FORMAT_VERSION = 4  # bump when the selection, the fill measure or the cut change
+_FORMAT_VERSION = 8  # bump when the selection, the fill measure or the cut change
 _COACD_VERSION = 1  # bump when the cached CoACD parts change
 
 
@@ -66,7 +67,9 @@ class ConvexDecomposition:
     parts : tuple of ((n, 3) float, (m, 3) int)
         Vertices (metres) and triangles of each convex part.
     method : str
-        ``"hull"`` (the mesh's convex hull was close enough) or ``"coacd"``.
+        ``"hull"`` (the mesh's convex hull was close enough) or ``"coacd"``, followed by
+        ``"+cut"`` when parts were cut back to face planes and ``"+shell"`` when the
+        region's triangles were kept as prisms (see :func:`decompose`).
     threshold : float or None
         CoACD concavity threshold used, ``None`` for the plain hull.
     fill_m : float
@@ -129,6 +132,7 @@ class _SurfaceProbe:
             tri = vertices[faces]
             longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
             face_ids = np.nonzero(d < radius + longest + 1e-3)[0].astype(np.int64)
+        self.face_ids = face_ids
         self.empty = len(face_ids) == 0
         if self.empty:
             return
@@ -141,15 +145,25 @@ class _SurfaceProbe:
         self.tree = KDTree(self.samples)
 
     def heights(self, vertices: Array, faces: IntArray) -> tuple[Array, IntArray]:
-        """Height above the surface of points sampled on one part, and the face under each.
+        """Height above the surface of points sampled on one part, and the face under each
+        (see :meth:`heights_with_source`)."""
+        h, under, _ = self.heights_with_source(vertices, faces)
+        return h, under
+
+    def heights_with_source(self, vertices: Array, faces: IntArray
+                            ) -> tuple[Array, IntArray, IntArray]:
+        """Height above the surface of points sampled on one part, the original face under
+        each and the part's triangle each was sampled on (``-1 - k``: the part's vertex
+        ``k``).
 
         A point's height is the lowest over its 8 nearest surface samples of its offset
         along the sample's normal, counting only trustworthy samples: within 1 cm, and
         the point either below the sample's plane or roughly along its normal (not beside
         a sharp edge). Only points inside the region count.
         """
+        none = np.zeros(0, dtype=np.int64)
         if self.empty:
-            return np.zeros(0), np.zeros(0, dtype=np.int64)
+            return np.zeros(0), none, none
         face_ids = np.arange(len(faces), dtype=np.int64)
         if self.region_tree is not None:
             tri = vertices[faces]
@@ -157,26 +171,31 @@ class _SurfaceProbe:
             d, _ = self.region_tree.query(np.ascontiguousarray(tri.mean(axis=1)))
             face_ids = face_ids[d < self.radius + longest]
         # parts are sampled at twice the spacing: the height varies smoothly over a face
-        points, _ = _sample_faces(vertices, faces, face_ids, 2.0 * self.spacing, self.rng)
+        points, source = _sample_faces(vertices, faces, face_ids, 2.0 * self.spacing,
+                                       self.rng)
         points = np.vstack([points, vertices])
+        source = np.concatenate([source, -1 - np.arange(len(vertices), dtype=np.int64)])
         if self.region_tree is not None and self.box is not None:
-            points = points[np.all((points >= self.box[0]) & (points <= self.box[1]), axis=1)]
+            inbox = np.all((points >= self.box[0]) & (points <= self.box[1]), axis=1)
+            points, source = points[inbox], source[inbox]
             d, _ = self.region_tree.query(points)
-            points = points[d < self.radius]
+            points, source = points[d < self.radius], source[d < self.radius]
         if len(points) == 0:
-            return np.zeros(0), np.zeros(0, dtype=np.int64)
+            return np.zeros(0), none, none
         k = min(8, len(self.samples))
         dist, j = self.tree.query(points, k=k)
         dist, j = dist.reshape(len(points), k), j.reshape(len(points), k).astype(np.int64)
         height = np.einsum("ikj,ikj->ik", points[:, None, :] - self.samples[j], self.normals[j])
-        ok = (dist < 1e-2) & ((height <= 0.0) | (height >= 0.5 * dist))
+        # on-surface points (a prism top) sit at rounding-error heights: count them
+        ok = (dist < 1e-2) & ((height <= 1e-9) | (height >= 0.5 * dist))
         # the lowest of the trustworthy heights over the nearest samples: a point on the
         # true surface next to a concave edge is judged by a sample on its own face
         height = np.where(ok, height, np.inf)
         best = np.argmin(height, axis=1)
         rows = np.arange(len(points))
         keep = ok.any(axis=1)
-        return height[rows, best][keep], self.sample_faces[j[rows, best]][keep]
+        return (height[rows, best][keep], self.sample_faces[j[rows, best]][keep],
+                source[keep])
 
     def fill(self, part: tuple[Array, IntArray]) -> float:
         h, _ = self.heights(*part)
@@ -237,7 +256,7 @@ def _clip(part: tuple[Array, IntArray], normal: Array, offset: float
     points = np.vstack([keep, v[ea] + t * (v[eb] - v[ea])])
     if len(points) < 4:
         return None
-    return _hull_part(points)
+    return _hull_of(points)
 
 
 def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> NDArray[np.bool_]:
@@ -275,6 +294,22 @@ def _cover_table(samples: Array, normals: Array, offsets: Array, tol: float
         stop = start + _COVER_CHUNK
         covers[start:stop] = (samples[start:stop] @ normals.T - offsets) <= tol
     return covers
+
+
+def _many_planes(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]],
+                 max_fill: float) -> bool:
+    """Whether the parts stick out over more distinct original face planes than
+    :data:`MAX_CANDIDATE_PLANES`: a scanned, bumpy surface rather than a few hollows,
+    which cutting (:func:`_refine`) does not fix."""
+    keys: set[tuple[float, ...]] = set()
+    for part in parts:
+        h, face = probe.heights(*part)
+        for fi in np.unique(face[h > 0.1 * max_fill]):
+            keys.add((*np.round(probe.face_normals[fi], 4),
+                      round(float(probe.face_offsets[fi]) / 1e-6)))
+            if len(keys) > MAX_CANDIDATE_PLANES:
+                return True
+    return False
 
 
 def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill: float,
@@ -337,6 +372,204 @@ def _refine(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], max_fill:
         out.extend(_refine(probe, pieces, max_fill, max_planes, depth=depth - 1,
                            budget=room))
     return out
+
+
+SHELL_THICKNESS = 2e-3
+"""Depth (metres) of the prisms of :func:`_shell` below the surface they keep."""
+
+SHELL_GAP = 3e-4
+"""How far (metres) :func:`_shell` pushes the other parts' faces below the kept surface,
+so that a finger touching the surface meets the prisms, not those faces."""
+
+
+def _hull_of(points: Array) -> tuple[Array, IntArray] | None:
+    """Convex hull of a few points (qhull directly: thousands of prisms), outward faces."""
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return None
+    if hull.volume <= 1e-15:
+        return None
+    used = np.unique(hull.simplices)
+    remap = np.full(len(points), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    tri = remap[hull.simplices].astype(np.int64)
+    v = np.ascontiguousarray(points[used], dtype=np.float64)
+    n = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+    flip = np.einsum("ij,ij->i", n, hull.equations[:, :3]) < 0
+    tri[flip] = tri[flip][:, ::-1]
+    return v, np.ascontiguousarray(tri)
+
+
+def _shrink(probe: _SurfaceProbe, part: tuple[Array, IntArray], gap: float,
+            rounds: int = 4) -> tuple[Array, IntArray] | None:
+    """The convex part with each of its own face planes that lies above (or less than
+    ``gap`` below) the probed surface moved inward until it lies ``gap`` below it; the
+    rest of the part is unchanged. None when nothing is left."""
+    for _ in range(rounds):
+        h, _, source = probe.heights_with_source(*part)
+        if not len(h) or h.max() <= -0.5 * gap:
+            return part
+        v, f = part
+        tri = v[f]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        off = np.einsum("ij,ij->i", n, tri[:, 0])
+        flip = n @ v.mean(axis=0) > off  # outward
+        n[flip], off[flip] = -n[flip], -off[flip]
+        need = np.zeros(len(f))
+        high = h > -gap
+        on_face = high & (source >= 0)
+        np.maximum.at(need, source[on_face], h[on_face] + gap)
+        # a vertex that sticks out: every triangle around it moves
+        at_vertex = high & (source < 0)
+        if at_vertex.any():
+            vneed = np.zeros(len(v))
+            np.maximum.at(vneed, -1 - source[at_vertex], h[at_vertex] + gap)
+            need = np.maximum(need, vneed[f].max(axis=1))
+        planes: dict[tuple[float, ...], list[float]] = {}
+        for t in np.flatnonzero(need > 0):
+            key = (*np.round(n[t], 6), round(float(off[t]) / 1e-7))
+            entry = planes.setdefault(key, [*n[t], off[t], 0.0])
+            entry[4] = max(entry[4], float(need[t]))
+        current: tuple[Array, IntArray] | None = part
+        for nx, ny, nz, o, s in planes.values():
+            if current is None:
+                return None
+            current = _clip(current, np.array([nx, ny, nz]), o - s)
+        if current is None:
+            return None
+        part = current
+    return part
+
+
+SHELL_PATCH_FACES = 64
+"""Most original triangles merged into one prism of :func:`_shell`."""
+
+
+def _convex_patches(mesh: trimesh.Trimesh, ids: IntArray, tops: Array, bottoms: Array,
+                    tol: float, max_faces: int = SHELL_PATCH_FACES) -> list[IntArray]:
+    """Group the triangles ``ids`` (indices into ``mesh.faces``) into edge-connected
+    patches whose points (``tops`` and ``bottoms``, ``(len(ids), 3, 3)``) all lie at
+    most ``tol`` in front of every triangle plane of the patch: the convex hull of such
+    a patch keeps each of its triangles to ``tol``. Greedy breadth-first growth from
+    each unassigned triangle in order; at most ``max_faces`` per patch. Returns
+    positions into ``ids``."""
+    pos = np.full(len(mesh.faces), -1, dtype=np.int64)
+    pos[ids] = np.arange(len(ids))
+    adj = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    a, b = pos[adj[:, 0]], pos[adj[:, 1]]
+    both = (a >= 0) & (b >= 0)
+    pairs = np.concatenate([np.stack([a[both], b[both]], 1), np.stack([b[both], a[both]], 1)])
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    start = np.searchsorted(pairs[:, 0], np.arange(len(ids) + 1))
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)[ids]
+    offsets = np.einsum("ij,ij->i", normals, tops[:, 0])
+    points = np.concatenate([tops, bottoms], axis=1)  # (k, 6, 3)
+    assigned = np.zeros(len(ids), dtype=bool)
+    patches: list[IntArray] = []
+    for seed in range(len(ids)):
+        if assigned[seed]:
+            continue
+        assigned[seed] = True
+        members = [seed]
+        P = points[seed]
+        queue = list(pairs[start[seed]:start[seed + 1], 1])
+        while queue and len(members) < max_faces:
+            c = int(queue.pop(0))
+            if assigned[c]:
+                continue
+            N, off = normals[members], offsets[members]
+            if ((points[c] @ N.T - off).max() > tol
+                    or (P @ normals[c] - offsets[c]).max() > tol):
+                continue
+            assigned[c] = True
+            members.append(c)
+            P = np.vstack([P, points[c]])
+            queue.extend(int(n) for n in pairs[start[c]:start[c + 1], 1] if not assigned[n])
+        patches.append(np.array(members, dtype=np.int64))
+    return patches
+
+
+def _shell(mesh: trimesh.Trimesh, probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]],
+           *, thickness: float = SHELL_THICKNESS, gap: float = SHELL_GAP,
+           max_fill: float) -> list[tuple[Array, IntArray]]:
+    """The region's surface kept to the original triangles: prisms over the triangles
+    inside the probed region, and the other ``parts`` with their faces moved ``gap``
+    below the region's surface (:func:`_shrink`) so that they do not cover the prisms.
+
+    A prism is the convex hull of a patch of triangles (:func:`_convex_patches`: convex
+    to within half of ``max_fill``; one triangle where the surface is concave) and of
+    its corners pushed ``thickness`` inward along the vertex normals. A patch whose
+    prism still sticks out by more than half of ``max_fill`` (its sides, beside an
+    edge) is split into
+    single triangles, and a single triangle's prism that still sticks out (a thin
+    feature whose far side is nearer than ``thickness``) is made thinner, halving up to
+    eight times.
+
+    Where the solid is thinner than the prisms (a fin, a spike), the prisms are made
+    thinner first: until their bottom corners lie behind the surface samples nearest to
+    them, at least half their depth away.
+
+    A finger pressing on the region then meets the prisms, whose tops are the original
+    triangles: the surface is exact there for any shape. Behind the prisms the solid
+    may have hollows (where a part was pushed back by more than ``thickness``); a
+    finger sinks into a contact far less than that.
+    """
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)
+    vn = np.asarray(mesh.vertex_normals, dtype=np.float64)
+    ids = probe.face_ids
+    tops = vertices[faces[ids]]  # (k, 3, 3)
+    down = vn[faces[ids]]  # (k, 3, 3)
+    steep = np.einsum("kij,kj->ki", down, fn[ids]) < 0.5
+    down[steep] = np.broadcast_to(fn[ids][:, None, :], down.shape)[steep]
+    depth = np.full(len(ids), thickness)
+    # thin features: a prism's bottom corners must stay inside the solid, at least half
+    # their depth from any surface (the nearest surface sample behind them)
+    for _ in range(8):
+        bottoms = (tops - depth[:, None, None] * down).reshape(-1, 3)
+        dist, j = probe.tree.query(bottoms, k=1)
+        j = np.asarray(j, dtype=np.int64).reshape(-1)
+        behind = np.einsum("ij,ij->i", bottoms - probe.samples[j], probe.normals[j]) < 0
+        bad = (~behind | (dist.reshape(-1) < 0.5 * np.repeat(depth, 3))).reshape(-1, 3)
+        bad = bad.any(axis=1) & (depth > probe.spacing)
+        if not bad.any():
+            break
+        depth[bad] *= 0.5
+
+    def prism(members: IntArray) -> tuple[Array, IntArray] | None:
+        d = depth[members][:, None, None]
+        return _hull_of(np.vstack([tops[members].reshape(-1, 3),
+                                   (tops[members] - d * down[members]).reshape(-1, 3)]))
+
+    groups = _convex_patches(mesh, ids, tops, tops - thickness * down, 0.5 * max_fill)
+    prisms: list[tuple[IntArray, tuple[Array, IntArray] | None]] = [
+        (m, prism(m)) for m in groups]
+    for _ in range(9):  # a split, then up to 8 halvings (2 mm -> 8 um)
+        # half the allowance: the fill is sampled, a re-measure must pass too
+        thick = [k for k, (_, p) in enumerate(prisms)
+                 if p is not None and probe.fill(p) > 0.5 * max_fill]
+        if not thick:
+            break
+        split: list[tuple[IntArray, tuple[Array, IntArray] | None]] = []
+        for k in thick:
+            members = prisms[k][0]
+            if len(members) > 1:
+                split += [(members[i:i + 1], prism(members[i:i + 1]))
+                          for i in range(len(members))]
+            else:
+                depth[members] *= 0.5
+                split.append((members, prism(members)))
+        drop = set(thick)
+        prisms = [pr for k, pr in enumerate(prisms) if k not in drop] + split
+    kept = [p for p in (_shrink(probe, part, gap) for part in parts) if p is not None]
+    if len(kept) < len(parts):
+        logger.info("shell: %d of %d parts lay wholly inside the kept surface's skin and "
+                    "were dropped", len(parts) - len(kept), len(parts))
+    logger.info("shell: %d triangles in %d prisms", len(ids), len(prisms))
+    return kept + [p for _, p in prisms if p is not None]
 
 
 def _mesh_hash(mesh: trimesh.Trimesh) -> str:
@@ -441,6 +674,7 @@ def decompose(
     max_cut_parts: int = 16,
     seed: int = 0,
     cache: bool | str | os.PathLike[str] = True,
+    shell: bool = True,
 ) -> ConvexDecomposition:
     """Convex parts of ``mesh`` whose fill inside the region is at most ``max_fill``.
 
@@ -448,8 +682,11 @@ def decompose(
     is, then (if it has at most ``max_cut_parts`` parts) with its offending parts cut to
     the back of the face planes they stick out over (at most ``max_planes`` per part, see
     :func:`_refine`). The first whose fill
-    passes wins, else the one with the least fill. A groove is usually done by the cut
-    hull, without running CoACD.
+    passes wins. A groove is usually done by the cut hull, without running CoACD. When
+    none passes and a region is given (``shell``), the least-filling one gets a shell
+    over the region: its parts pushed just below the surface there and one prism per
+    original triangle on top (:func:`_shell`), which keeps any shape (a scanned object's
+    bumps as well as hollows) to the triangles.
 
     Parameters
     ----------
@@ -472,6 +709,8 @@ def decompose(
     cache : bool or path
         Where results are cached: ``True``: :func:`cache_dir`; a path: that folder;
         ``False``: nowhere.
+    shell : bool
+        Fall back to the region's exact shell when no candidate passes (needs a region).
 
     Returns
     -------
@@ -499,7 +738,7 @@ def decompose(
     if folder is not None:
         region_hash = "all" if region is None else hashlib.sha256(region.tobytes()).hexdigest()
         settings = (f"{max_fill!r};{thresholds!r};{max_planes};{max_cut_parts};{seed};"
-                    f"{region_hash};v{_FORMAT_VERSION}")
+                    f"{region_hash};{shell};v{_FORMAT_VERSION}")
         digest = hashlib.sha256(settings.encode()).hexdigest()[:16]
         path = folder / f"{_mesh_hash(mesh)}-result-{digest}.npz"
         cached = _load_result(path)
@@ -510,7 +749,11 @@ def decompose(
     probe = _SurfaceProbe(mesh, region, radius=0.003, spacing=spacing, seed=seed)
     tried: list[ConvexDecomposition] = []
     best: ConvexDecomposition | None = None
-    for threshold in [None, *thresholds]:  # None: the plain hull
+    shelling = shell and region is not None and not probe.empty
+    # with a shell to fall back on, the coarsest CoACD result is enough away from the
+    # region, and cutting a many-part result is not worth its minutes
+    candidates = [None, *thresholds[:1]] if shelling else [None, *thresholds]
+    for threshold in candidates:  # None: the plain hull
         if threshold is None:
             hull = _hull_part(mesh.vertices)
             parts = [] if hull is None else [hull]
@@ -520,7 +763,8 @@ def decompose(
             continue
         method = "hull" if threshold is None else "coacd"
         dec = _result(probe, parts, method, threshold, max_fill)
-        if not dec.passed and len(parts) <= max_cut_parts:
+        if not dec.passed and len(parts) <= max_cut_parts and not (
+                shelling and (threshold is not None or _many_planes(probe, parts, max_fill))):
             tried.append(dec)
             dec = _result(probe, _refine(probe, parts, max_fill, max_planes), f"{method}+cut",
                           threshold, max_fill)
@@ -532,6 +776,12 @@ def decompose(
         if not tried:
             raise ValueError("convex decomposition produced no usable part (degenerate mesh?)")
         best = min(tried, key=lambda d: d.fill_m)
+    if not best.passed and shelling:
+        base = tried[-1]  # the finest candidate: the closest shape away from the region
+        shelled = _result(probe, _shell(mesh, probe, list(base.parts), max_fill=max_fill),
+                          f"{base.method}+shell", base.threshold, max_fill)
+        if shelled.fill_m < best.fill_m:
+            best = shelled
     if not best.passed:
         logger.warning(
             "convex parts stick out of the surface by %.3f mm (> %.3f mm) at best",

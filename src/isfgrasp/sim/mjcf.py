@@ -22,7 +22,10 @@ The model (MJCF text, meshes inline, so it can be written out and inspected):
   (:mod:`isfgrasp.sim.decomposition`). Hand geoms collide with the object and the table,
   never with each other; hand geoms have contact priority, so the hand's friction
   applies. Contacts: condim 4 (sliding + torsional friction), elliptic cones, impratio
-  10, Newton solver, ``implicitfast``.
+  10, Newton solver, ``implicitfast``, noslip post-processing (``SimConfig.noslip_iterations``).
+- The object's shape near the planned grasps is kept to its triangles (a shell of
+  prisms over them, see :func:`isfgrasp.sim.decomposition.decompose`), so a fitted
+  finger meets the surface the planner fitted, not a convex part bridging its bumps.
 - ``isf_object``: the object on a free joint; its frame is the object frame, and its
   mass and inertia come from the original (watertight) mesh and a density, not from the
   overlapping convex parts.
@@ -61,7 +64,7 @@ IntArray = NDArray[np.int64]
 
 # SimConfig fields compiled into the model
 _BAKED = ("friction", "torsional_friction", "density", "object_mass", "link_density",
-          "timestep", "solref", "solimp", "max_fill", "max_fill_other")
+          "timestep", "noslip_iterations", "solref", "solimp", "max_fill", "max_fill_other")
 
 # collision bits: hand, object, table
 _HAND, _OBJECT, _TABLE = 1, 2, 4
@@ -300,7 +303,8 @@ def build_model(
     root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
-                  solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81")
+                  solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81",
+                  noslip_iterations=str(cfg.noslip_iterations))
     default = ET.SubElement(root, "default")
     common = {"condim": "4", "solref": _f(cfg.solref), "solimp": _f(cfg.solimp),
               "friction": _f([cfg.friction, cfg.torsional_friction, 1e-4])}

@@ -15,7 +15,6 @@ import trimesh
 from pykdtree.kdtree import KDTree
 
 from ..errors import GraspFileError, InputError, ObjectFormatError
-from ..frames import transform_points
 from .config import SimConfig
 from .lift import LiftResult, lift_test
 from .mjcf import build_model
@@ -105,21 +104,32 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
 
 
 def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
-                   qs: list[np.ndarray], *, distance: float = 1.5e-3,
+                   qs: list[np.ndarray], *, distance: float = 2e-3,
                    spacing: float = 5e-4) -> np.ndarray | None:
-    """Object surface points (object frame) within ``distance`` of a finger patch at one
-    of the planned grasps: where the object's decomposition must keep its shape. None
-    when no grasp touches the object."""
+    """Object surface points (object frame) within ``distance`` of the gripper -- any of
+    its links, so a groove's rims and a palm count as well as the patches -- at one of
+    the planned grasps: where the object's decomposition must keep its shape. None when
+    no grasp comes that near the object."""
     count = int(min(200_000, max(1000, mesh.area / spacing**2)))
     surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
     surface = np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
+    lo, hi = surface.min(axis=0) - distance, surface.max(axis=0) + distance
     near = np.zeros(len(surface), dtype=bool)
     for T, q in zip(poses, qs, strict=True):
         try:
-            pads = [transform_points(T, p) for p, _ in gripper.finger_points(q)]
+            links = gripper.posed_meshes(T, q)
         except (InputError, ValueError):
             continue
-        d, _ = KDTree(np.vstack(pads)).query(surface)
+        points = []
+        for link in links.values():
+            n = int(min(100_000, max(100, link.area / spacing**2)))
+            p, _ = trimesh.sample.sample_surface(link, n, seed=0)
+            p = np.vstack([np.asarray(p, dtype=np.float64), link.vertices])
+            points.append(p[np.all((p >= lo) & (p <= hi), axis=1)])
+        points_near = np.vstack(points)
+        if not len(points_near):
+            continue
+        d, _ = KDTree(points_near).query(surface)
         near |= d < distance
     return surface[near] if near.any() else None
 
