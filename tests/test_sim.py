@@ -296,6 +296,21 @@ def test_force_margin_tells_aligned_from_crossed(margins, model) -> None:  # typ
     assert abs(crossed - predicted) <= 0.2 * predicted, (crossed, predicted)
 
 
+def test_native_sdf_geometry_agrees_with_the_friction_prediction(groove: Gripper) -> None:
+    # the exact cross-check: meshes collided whole as MuJoCo SDFs, no decomposition; the
+    # crossed grasp (rims on the cylinder) fails below W/(2 mu) and holds above it
+    sm = build_model(groove, cylinder(), geometry="sdf")
+    assert not sm.decompositions
+    predicted = sm.object_mass * 9.81 / (2 * SimConfig().friction)
+    cfg = SimConfig()
+    setup = setup_grasp(sm, *crossed_grasp(groove), config=cfg)
+    weak = run_trial(sm, setup, 0.6 * predicted, config=cfg)
+    strong = run_trial(sm, setup, 1.6 * predicted, config=cfg)
+    assert not weak.held and strong.held, (weak, strong)
+    with pytest.raises(InputError, match="geometry"):
+        build_model(groove, cylinder(), geometry="voxels")
+
+
 def test_grasp_1cm_off_the_object_fails(groove: Gripper, model) -> None:  # type: ignore[no-untyped-def]
     T, q = aligned_grasp(groove)
     # slide the hand along the cylinder axis until its fingers are 1 cm past the end

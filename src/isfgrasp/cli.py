@@ -160,6 +160,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
     s.add_argument("--image", type=Path, help="also write a PNG of the grasps after the lift")
+    s.add_argument("--sdf", action="store_true",
+                   help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
+                        "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
     return ap
 

@@ -44,6 +44,7 @@ def simulate_command(args: argparse.Namespace) -> int:
         top=args.top, table=args.table, progress=_line,
         grip_force=getattr(args, "grip_force", None), friction=getattr(args, "friction", None),
         margin=not getattr(args, "no_margin", False),
+        geometry="sdf" if getattr(args, "sdf", False) else "convex",
     )
     path = write_sim_report(report, args.output)
     image = getattr(args, "image", None)

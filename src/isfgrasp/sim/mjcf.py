@@ -254,6 +254,7 @@ def build_model(
     object_region: ArrayLike | None = None,
     seed: int = 0,
     cache: bool | str = True,
+    geometry: str = "convex",
 ) -> SimModel:
     """Decompose the meshes and compile the MuJoCo model of ``gripper`` and the object.
 
@@ -272,6 +273,11 @@ def build_model(
         CoACD's seed.
     cache : bool or path
         Decomposition cache, see :func:`isfgrasp.sim.decomposition.decompose`.
+    geometry : {"convex", "sdf"}
+        Collision geometry: convex parts (the default), or every mesh whole as MuJoCo's
+        native signed distance field (``type="sdf"``, an octree of the mesh): any shape
+        without decomposition, much slower; the cross-check of the convex parts
+        (``benchmarks/bench_sdf.py``).
 
     Returns
     -------
@@ -289,22 +295,28 @@ def build_model(
     t = gripper.table
     parents = link_parents(t)
 
+    if geometry not in ("convex", "sdf"):
+        raise InputError(f"geometry must be 'convex' or 'sdf', got {geometry!r}")
     object_mesh = _outward(object_mesh)
     decs: dict[str, ConvexDecomposition] = {}
     for name, link_mesh in gripper.link_meshes.items():
+        if geometry == "sdf":
+            break
         mesh = _outward(link_mesh)
         patches = [f.patch.vertices for f in gripper.fingers if f.link == name]
         region = np.vstack(patches) if patches else None
         decs[name] = decompose(mesh, region_points=region, seed=seed, cache=cache,
                                max_fill=cfg.max_fill if patches else cfg.max_fill_other)
-    decs["object"] = decompose(object_mesh, region_points=object_region, seed=seed,
-                               cache=cache, max_fill=cfg.max_fill)
+    if geometry == "convex":
+        decs["object"] = decompose(object_mesh, region_points=object_region, seed=seed,
+                                   cache=cache, max_fill=cfg.max_fill)
 
     root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
                   solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81",
                   noslip_iterations=str(cfg.noslip_iterations))
+    sdf_meshes: list[tuple[ET.Element, str, trimesh.Trimesh, str]] = []
     default = ET.SubElement(root, "default")
     common = {"condim": "4", "solref": _f(cfg.solref), "solimp": _f(cfg.solimp),
               "friction": _f([cfg.friction, cfg.torsional_friction, 1e-4])}
@@ -343,12 +355,22 @@ def build_model(
         _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
         if link in decs:
             _add_meshes(asset, body, f"hand{i}", decs[link], "hand")
+        elif geometry == "sdf" and link in gripper.link_meshes:
+            sdf_meshes.append((body, f"hand{i}", _outward(gripper.link_meshes[link]), "hand"))
 
     obj_mass, obj_com, obj_inertia = mass_properties(object_mesh, cfg.density, cfg.object_mass)
     obj = ET.SubElement(world, "body", name="isf_object")
     ET.SubElement(obj, "freejoint", name="isf_object_free")
     _inertial(obj, obj_mass, obj_com, obj_inertia)
-    _add_meshes(asset, obj, "object", decs["object"], "object")
+    if geometry == "convex":
+        _add_meshes(asset, obj, "object", decs["object"], "object")
+    else:
+        sdf_meshes.append((obj, "object", object_mesh, "object"))
+        for parent, name, mesh, cls in sdf_meshes:  # MuJoCo's native mesh SDF (octree)
+            ET.SubElement(asset, "mesh", name=name, vertex=_f(np.asarray(mesh.vertices).ravel()),
+                          face=" ".join(str(int(i)) for i in np.asarray(mesh.faces).ravel()))
+            ET.SubElement(parent, "geom", {"name": name, "type": "sdf", "mesh": name,
+                                           "class": cls})
     table_z = None
     if table:
         table_z = float(np.asarray(object_mesh.vertices)[:, 2].min())

@@ -175,6 +175,7 @@ def simulate_grasps(
     margin: bool = True,
     cache: bool | str = True,
     progress: Progress | None = None,
+    geometry: str = "convex",
 ) -> SimReport:
     """Lift-and-shake test of every grasp of a grasps file (see :mod:`isfgrasp.sim.lift`).
 
@@ -204,6 +205,9 @@ def simulate_grasps(
         Decomposition cache (see :func:`isfgrasp.sim.decomposition.decompose`).
     progress : callable, optional
         Called as ``progress(i, n, result)`` after each grasp.
+    geometry : {"convex", "sdf"}
+        Collision geometry, see :func:`isfgrasp.sim.mjcf.build_model` (``"sdf"``: MuJoCo's
+        native mesh SDF, the exact but slow cross-check).
 
     Returns
     -------
@@ -282,7 +286,7 @@ def simulate_grasps(
     t_model = time.perf_counter()
     region = contact_region(g, obj.mesh, poses, qs)
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
-                     object_region=region)
+                     object_region=region, geometry=geometry)
     object2world = settle_on_table(sm, config=cfg) if table else None
     model_s = time.perf_counter() - t_model
     for name, dec in sm.decompositions.items():
