@@ -14,7 +14,7 @@ with :func:`isfgrasp.sim.simulate_grasps` (floating object, default :class:`SimC
   without an executable grasp; per-object rows; every simulated grasp in the JSON.
 
 Usage: ``python benchmarks/bench_sim.py [--shared ../shared] [--objects bunny,dragon]
-[--top 5] [--samples 60] [--no-margin]``.
+[--top 5] [--samples 60] [--no-margin] [--out DIR] [--merge DIR DIR]``.
 """
 
 from __future__ import annotations
@@ -278,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="address-space cap of this process (0: none); an object whose "
                     "model needs more is simulated one grasp per model (default 14)")
     ap.add_argument("--out", type=Path, default=HERE / "results")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None, metavar="DIR",
+                    help="write the results of runs on disjoint object subsets (their "
+                    "--out folders, e.g. run in parallel) as one, instead of simulating")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     commit = _git_commit()
@@ -295,7 +298,16 @@ def main(argv: list[str] | None = None) -> int:
     cfg = PlanConfig(samples=args.samples, seed=0)
     margin = not args.no_margin
     rows = []
-    for k, o in enumerate(objects):
+    parallel: list[float] = []
+    if args.merge:
+        order = {o["name"]: i for i, o in enumerate(objects)}
+        for folder in args.merge:
+            part = json.loads((folder / "sim.json").read_text())
+            rows += part["rows"]
+            parallel.append(float(part["meta"]["run_s"]))
+        rows.sort(key=lambda r: order.get(r["object"], len(order)))
+        objects = [o for o in objects if o["name"] in {r["object"] for r in rows}]
+    for k, o in enumerate([] if args.merge else objects):
         print(f"[{k + 1}/{len(objects)}] {o['name']}: planning", flush=True)
         path = args.shared / "objects" / o["file"]
         obj = load_object(path, scale=o["scale"])
@@ -316,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
               f"  [{(time.perf_counter() - t_start) / 60:.1f} min]", flush=True)
 
     summary = {name: _summary(rows, name) for name in PLANNERS}
-    run_s = time.perf_counter() - t_start
+    run_s = max(parallel) if parallel else time.perf_counter() - t_start
     sim_cfg = SimConfig(grip_force=args.grip_force)
     meta = {"python": sys.version.split()[0], "machine": platform.machine(),
             "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -324,6 +336,7 @@ def main(argv: list[str] | None = None) -> int:
             "seed": 0, "top": args.top, "grip_force_n": args.grip_force,
             "friction": sim_cfg.friction, "mode": "floating", "margin": margin,
             "memory_limit_gb": args.memory_limit_gb, "run_s": run_s,
+            "parallel_runs_s": parallel,
             "objects": [o["name"] for o in objects],
             "subset": len(objects) < len(spec["objects"])}
     args.out.mkdir(parents=True, exist_ok=True)
@@ -342,7 +355,9 @@ def main(argv: list[str] | None = None) -> int:
         f"Scene per object; top {args.top} grasps of each planner simulated in MuJoCo "
         f"(floating object, friction {sim_cfg.friction:g}, operating grip force "
         f"{args.grip_force:g} N per finger, lift 10 cm, shake ±30° about x and y); "
-        f"{n} objects.{subset} Whole run {run_s / 60:.1f} min."
+        f"{n} objects.{subset} Whole run {run_s / 60:.1f} min"
+        + (f" ({len(parallel)} runs on disjoint objects in parallel, one core each; "
+           f"{sum(parallel) / 60:.1f} min of runs)." if parallel else ".")
         + ("" if margin else " Force margins not computed (--no-margin)."),
         "",
         *table,

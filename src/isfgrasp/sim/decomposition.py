@@ -54,7 +54,7 @@ IntArray = NDArray[np.int64]
 #: minutes; the cut hull leaves < 0.001 mm with 13 / 11 parts and needs no CoACD.
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.05, 0.02)
 
-_FORMAT_VERSION = 8  # bump when the selection, the fill measure or the cut change
+_FORMAT_VERSION = 14  # bump when the selection, the fill measure or the cut change
 _COACD_VERSION = 1  # bump when the cached CoACD parts change
 
 
@@ -74,7 +74,9 @@ class ConvexDecomposition:
         CoACD concavity threshold used, ``None`` for the plain hull.
     fill_m : float
         Largest height (metres) of a part's surface above the original surface inside the
-        checked region; ``0`` means no part sticks out.
+        checked region, or, if more, how far the region's surface lies outside every
+        part (a hole) or a part reaches into the given free space; ``0`` means the
+        parts neither stick out nor leave a hole there.
     passed : bool
         Whether ``fill_m <= max_fill`` (otherwise the finest candidate was kept).
     """
@@ -133,6 +135,7 @@ class _SurfaceProbe:
             longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
             face_ids = np.nonzero(d < radius + longest + 1e-3)[0].astype(np.int64)
         self.face_ids = face_ids
+        self.free: Array | None = None  # points outside the solid, see decompose
         self.empty = len(face_ids) == 0
         if self.empty:
             return
@@ -528,13 +531,34 @@ def _shell(mesh: trimesh.Trimesh, probe: _SurfaceProbe, parts: list[tuple[Array,
     depth = np.full(len(ids), thickness)
     # thin features: a prism's bottom corners must stay inside the solid, at least half
     # their depth from any surface (the nearest surface sample behind them)
+    # the far side of a thin feature may lie outside the region: test against samples of
+    # the whole surface
+    rng = np.random.default_rng(0)
+    all_faces = np.arange(len(faces), dtype=np.int64)
+    area = float(np.asarray(mesh.area_faces).sum())
+    spacing = max(probe.spacing, float(np.sqrt(area / 400_000)))
+    whole, whole_faces = _sample_faces(vertices, faces, all_faces, spacing, rng)
+    whole_normals = fn[whole_faces]
+    tree = KDTree(whole)
+    free = probe.free
+    free_tree = KDTree(free) if free is not None else None
+    centres = tops.mean(axis=1)
+    reach = np.linalg.norm(tops - centres[:, None, :], axis=2).max(axis=1)
     for _ in range(8):
         bottoms = (tops - depth[:, None, None] * down).reshape(-1, 3)
-        dist, j = probe.tree.query(bottoms, k=1)
+        dist, j = tree.query(bottoms, k=1)
         j = np.asarray(j, dtype=np.int64).reshape(-1)
-        behind = np.einsum("ij,ij->i", bottoms - probe.samples[j], probe.normals[j]) < 0
+        behind = np.einsum("ij,ij->i", bottoms - whole[j], whole_normals[j]) < 0
         bad = (~behind | (dist.reshape(-1) < 0.5 * np.repeat(depth, 3))).reshape(-1, 3)
-        bad = bad.any(axis=1) & (depth > probe.spacing)
+        bad = bad.any(axis=1)
+        if free is not None and free_tree is not None:
+            # a prism must not reach into the gripper's space either
+            near, _ = free_tree.query(centres, k=1)
+            for t in np.flatnonzero(~bad & (near.reshape(-1) < reach + depth)):
+                pr = _hull_of(np.vstack([tops[t], tops[t] - depth[t] * down[t]]))
+                if pr is not None and _intrusion(pr, free) > 0.5 * max_fill:
+                    bad[t] = True
+        bad &= depth > probe.spacing
         if not bad.any():
             break
         depth[bad] *= 0.5
@@ -675,6 +699,7 @@ def decompose(
     seed: int = 0,
     cache: bool | str | os.PathLike[str] = True,
     shell: bool = True,
+    free_points: ArrayLike | None = None,
 ) -> ConvexDecomposition:
     """Convex parts of ``mesh`` whose fill inside the region is at most ``max_fill``.
 
@@ -711,6 +736,11 @@ def decompose(
         ``False``: nowhere.
     shell : bool
         Fall back to the region's exact shell when no candidate passes (needs a region).
+    free_points : (p, 3) float, metres, optional
+        Points known to be outside the solid (the gripper's surface at the planned
+        grasps, away from the contacts): a part that holds one deeper than ``max_fill``
+        counts as that much fill, so a hull that is exact at the contacts but bridges a
+        hollow the gripper reaches into (under a car, between two legs) does not pass.
 
     Returns
     -------
@@ -727,6 +757,10 @@ def decompose(
     if len(mesh.faces) == 0:
         raise ValueError("cannot decompose a mesh with no triangles")
     region = None if region_points is None else np.asarray(region_points, dtype=np.float64)
+    free = (None if free_points is None
+            else np.ascontiguousarray(free_points, dtype=np.float64).reshape(-1, 3))
+    if free is not None and not len(free):
+        free = None
     folder: Path | None
     if cache is True:
         folder = cache_dir()
@@ -737,6 +771,8 @@ def decompose(
     path = None
     if folder is not None:
         region_hash = "all" if region is None else hashlib.sha256(region.tobytes()).hexdigest()
+        if free is not None:
+            region_hash += hashlib.sha256(free.tobytes()).hexdigest()[:16]
         settings = (f"{max_fill!r};{thresholds!r};{max_planes};{max_cut_parts};{seed};"
                     f"{region_hash};{shell};v{_FORMAT_VERSION}")
         digest = hashlib.sha256(settings.encode()).hexdigest()[:16]
@@ -747,13 +783,14 @@ def decompose(
 
     spacing = 1e-4 if region is not None else 2e-4
     probe = _SurfaceProbe(mesh, region, radius=0.003, spacing=spacing, seed=seed)
+    probe.free = free
     tried: list[ConvexDecomposition] = []
     best: ConvexDecomposition | None = None
     shelling = shell and region is not None and not probe.empty
-    # with a shell to fall back on, the coarsest CoACD result is enough away from the
-    # region, and cutting a many-part result is not worth its minutes
-    candidates = [None, *thresholds[:1]] if shelling else [None, *thresholds]
-    for threshold in candidates:  # None: the plain hull
+    # with a shell to fall back on, cutting a many-part CoACD result is not worth its
+    # minutes; the finest CoACD result is the shell's base (least bridging of hollows
+    # the gripper reaches into)
+    for threshold in [None, *thresholds]:  # None: the plain hull
         if threshold is None:
             hull = _hull_part(mesh.vertices)
             parts = [] if hull is None else [hull]
@@ -780,7 +817,9 @@ def decompose(
         base = tried[-1]  # the finest candidate: the closest shape away from the region
         shelled = _result(probe, _shell(mesh, probe, list(base.parts), max_fill=max_fill),
                           f"{base.method}+shell", base.threshold, max_fill)
-        if shelled.fill_m < best.fill_m:
+        # the shell keeps the region; a misfit elsewhere (a hollow the gripper reaches
+        # into) stays the base's, so it is taken unless clearly worse
+        if shelled.fill_m <= best.fill_m + max_fill:
             best = shelled
     if not best.passed:
         logger.warning(
@@ -792,9 +831,72 @@ def decompose(
     return best
 
 
+def _intrusion(part: tuple[Array, IntArray], points: Array) -> float:
+    """Deepest any of ``points`` lies inside the convex part (metres; 0 if none)."""
+    v, f = part
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    if not len(points):
+        return 0.0
+    n, off = _planes(part)
+    deepest = 0.0
+    for start in range(0, len(points), 8192):  # bounded memory
+        depth = (off - points[start:start + 8192] @ n.T).min(axis=1)  # > 0 inside
+        deepest = max(deepest, float(depth.max()))
+    return deepest
+
+
+def _planes(part: tuple[Array, IntArray]) -> tuple[Array, Array]:
+    """Outward unit normals and offsets of a convex part's triangles."""
+    v, f = part
+    tri = v[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    off = np.einsum("ij,ij->i", n, tri[:, 0])
+    flip = n @ v.mean(axis=0) > off
+    n[flip], off[flip] = -n[flip], -off[flip]
+    return n, off
+
+
+def _gap(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], tol: float,
+         limit: int = 50_000) -> float:
+    """How far (metres, a lower bound) the region's surface lies outside every part:
+    ``0`` when the parts cover it to ``tol``. A cut that drops the material under the
+    region has no fill but leaves a hole, which this measures."""
+    if probe.empty or not parts:
+        return 0.0 if probe.empty else float("inf")
+    samples = probe.samples[:: max(1, len(probe.samples) // limit)]
+    planes = [_planes(p) for p in parts]
+    boxes = [(p[0].min(axis=0) - tol, p[0].max(axis=0) + tol) for p in parts]
+    covered = np.zeros(len(samples), dtype=bool)
+    for (n, off), (lo, hi) in zip(planes, boxes, strict=True):
+        idx = np.flatnonzero(~covered & np.all((samples >= lo) & (samples <= hi), axis=1))
+        if len(idx):
+            covered[idx] = np.all(samples[idx] @ n.T - off <= tol, axis=1)
+    if covered.all():
+        return 0.0
+    rest = samples[~covered][:2000]
+    gap = np.full(len(rest), np.inf)
+    for n, off in planes:
+        gap = np.minimum(gap, (rest @ n.T - off).max(axis=1))
+    return float(gap.max())
+
+
 def _result(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], method: str,
             threshold: float | None, max_fill: float) -> ConvexDecomposition:
     fill = max([probe.fill(p) for p in parts], default=0.0)
+    gap = _gap(probe, parts, max_fill)
+    if gap > fill:
+        logger.info("decomposition %s: the region's surface lies up to %.3f mm outside "
+                    "every part", method, gap * 1e3)
+        fill = gap
+    free = probe.free
+    if free is not None:
+        intrusion = max([_intrusion(p, free) for p in parts], default=0.0)
+        if intrusion > fill:
+            logger.info("decomposition %s: a part reaches %.3f mm into the gripper's space",
+                        method, intrusion * 1e3)
+            fill = intrusion
     logger.info("decomposition %s threshold=%s: %d parts, fill %.4f mm",
                 method, threshold, len(parts), fill * 1e3)
     return ConvexDecomposition(tuple(parts), method, threshold, fill, fill <= max_fill)

@@ -252,6 +252,7 @@ def build_model(
     config: SimConfig | None = None,
     table: bool = False,
     object_region: ArrayLike | None = None,
+    object_free: ArrayLike | None = None,
     seed: int = 0,
     cache: bool | str = True,
     geometry: str = "convex",
@@ -269,6 +270,9 @@ def build_model(
     object_region : (n, 3) float, metres, optional
         Where the object's decomposition must keep its shape (the planned contacts);
         default: the whole surface.
+    object_free : (m, 3) float, metres, optional
+        Points the object does not fill that its convex parts must leave free (the
+        gripper at the planned grasps), see :func:`~isfgrasp.sim.decomposition.decompose`.
     seed : int
         CoACD's seed.
     cache : bool or path
@@ -309,7 +313,8 @@ def build_model(
                                max_fill=cfg.max_fill if patches else cfg.max_fill_other)
     if geometry == "convex":
         decs["object"] = decompose(object_mesh, region_points=object_region, seed=seed,
-                                   cache=cache, max_fill=cfg.max_fill)
+                                   cache=cache, max_fill=cfg.max_fill,
+                                   free_points=object_free)
 
     root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")

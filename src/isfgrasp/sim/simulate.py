@@ -24,7 +24,7 @@ from .trial import settle_on_table, setup_grasp
 if TYPE_CHECKING:
     from ..gripper import Gripper
 
-__all__ = ["simulate_grasps", "resolve_gripper", "contact_region"]
+__all__ = ["simulate_grasps", "resolve_gripper", "contact_region", "free_space"]
 
 logger = logging.getLogger(__name__)
 
@@ -103,6 +103,29 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
     return path, float(scale)
 
 
+def _link_points(gripper: Gripper, T: np.ndarray, q: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray, spacing: float) -> np.ndarray | None:
+    """Samples of every link's surface at one grasp (object frame) inside the box
+    ``lo``-``hi``; None when the grasp cannot be posed."""
+    try:
+        links = gripper.posed_meshes(T, q)
+    except (InputError, ValueError):
+        return None
+    points = []
+    for link in links.values():
+        n = int(min(100_000, max(100, link.area / spacing**2)))
+        p, _ = trimesh.sample.sample_surface(link, n, seed=0)
+        p = np.vstack([np.asarray(p, dtype=np.float64), link.vertices])
+        points.append(p[np.all((p >= lo) & (p <= hi), axis=1)])
+    return np.vstack(points)
+
+
+def _surface(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
+    count = int(min(200_000, max(1000, mesh.area / spacing**2)))
+    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+    return np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
+
+
 def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
                    qs: list[np.ndarray], *, distance: float = 2e-3,
                    spacing: float = 5e-4) -> np.ndarray | None:
@@ -110,28 +133,37 @@ def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarr
     its links, so a groove's rims and a palm count as well as the patches -- at one of
     the planned grasps: where the object's decomposition must keep its shape. None when
     no grasp comes that near the object."""
-    count = int(min(200_000, max(1000, mesh.area / spacing**2)))
-    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
-    surface = np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
+    surface = _surface(mesh, spacing)
     lo, hi = surface.min(axis=0) - distance, surface.max(axis=0) + distance
     near = np.zeros(len(surface), dtype=bool)
     for T, q in zip(poses, qs, strict=True):
-        try:
-            links = gripper.posed_meshes(T, q)
-        except (InputError, ValueError):
+        points = _link_points(gripper, T, q, lo, hi, spacing)
+        if points is None or not len(points):
             continue
-        points = []
-        for link in links.values():
-            n = int(min(100_000, max(100, link.area / spacing**2)))
-            p, _ = trimesh.sample.sample_surface(link, n, seed=0)
-            p = np.vstack([np.asarray(p, dtype=np.float64), link.vertices])
-            points.append(p[np.all((p >= lo) & (p <= hi), axis=1)])
-        points_near = np.vstack(points)
-        if not len(points_near):
-            continue
-        d, _ = KDTree(points_near).query(surface)
+        d, _ = KDTree(points).query(surface)
         near |= d < distance
     return surface[near] if near.any() else None
+
+
+def free_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
+               qs: list[np.ndarray], *, clearance: float = 1e-3, reach: float = 0.02,
+               spacing: float = 5e-4) -> np.ndarray | None:
+    """Points of the gripper's surface at the planned (collision-free) grasps that lie
+    more than ``clearance`` from the object's surface and within ``reach`` of its
+    bounding box: space the object does not fill, which its convex parts must leave
+    free too (see :func:`isfgrasp.sim.decomposition.decompose`). None if there are none."""
+    surface = _surface(mesh, spacing)
+    lo, hi = surface.min(axis=0) - reach, surface.max(axis=0) + reach
+    tree = KDTree(surface)
+    free = []
+    for T, q in zip(poses, qs, strict=True):
+        points = _link_points(gripper, T, q, lo, hi, spacing)
+        if points is None or not len(points):
+            continue
+        d, _ = tree.query(points)
+        free.append(points[d > clearance])
+    out = np.vstack(free) if free else np.zeros((0, 3))
+    return out if len(out) else None
 
 
 def _planned(entry: Mapping[str, Any], joint_names: tuple[str, ...]
@@ -276,17 +308,20 @@ def simulate_grasps(
         raise ObjectFormatError("the simulation needs a mesh, this file is a point cloud.",
                                 path=path, fix="pass a mesh of the object (--object).")
 
-    poses, qs = [], []
+    poses, qs, clear = [], [], []
     for e in entries:
         try:
             poses.append(np.asarray(e["pose"], dtype=np.float64).reshape(4, 4))
             qs.append(np.array([float(e["joints"][n]) for n in g.joint_names]))
+            clear.append(e.get("collision_free") is not False)
         except (KeyError, TypeError, ValueError):
             continue
     t_model = time.perf_counter()
     region = contact_region(g, obj.mesh, poses, qs)
+    free = free_space(g, obj.mesh, [T for T, c in zip(poses, clear, strict=True) if c],
+                      [q for q, c in zip(qs, clear, strict=True) if c])
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
-                     object_region=region, geometry=geometry)
+                     object_region=region, object_free=free, geometry=geometry)
     object2world = settle_on_table(sm, config=cfg) if table else None
     model_s = time.perf_counter() - t_model
     for name, dec in sm.decompositions.items():
