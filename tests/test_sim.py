@@ -214,6 +214,47 @@ def test_shell_keeps_a_bumpy_surface_exactly(tmp_path: Path) -> None:
     assert inside_any(far - 2e-5 * far_n).all()
 
 
+def two_boxes() -> trimesh.Trimesh:
+    """Two 10 mm cubes 10 mm apart along x (x in [0, 10] and [20, 30] mm)."""
+    a = trimesh.creation.box(extents=[0.01] * 3)
+    a.apply_translation([0.005, 0.005, 0.005])
+    b = a.copy()
+    b.apply_translation([0.02, 0.0, 0.0])
+    return trimesh.util.concatenate([a, b])
+
+
+def test_a_hull_that_fills_the_grippers_space_does_not_pass(tmp_path: Path) -> None:
+    mesh = two_boxes()
+    grid = np.stack(np.meshgrid(np.linspace(0.001, 0.009, 9), np.linspace(0.001, 0.009, 9)),
+                    axis=-1).reshape(-1, 2)
+    outer = np.column_stack([np.zeros(len(grid)), grid])  # face x = 0 of the first cube
+    # the hull is exact on that face ...
+    plain = decompose(mesh, region_points=outer, thresholds=(), shell=False, cache=False)
+    assert plain.method == "hull" and plain.passed
+    # ... but fills the gap between the cubes, where a finger would be: its centre lies
+    # 5 mm inside the hull (box [0, 30] x [0, 10] x [0, 10] mm)
+    finger = np.array([[0.015, 0.005, 0.005]])
+    bridged = decompose(mesh, region_points=outer, thresholds=(), shell=False, cache=False,
+                        free_points=finger)
+    assert not bridged.passed
+    assert bridged.fill_m == pytest.approx(0.005, abs=1e-9)
+
+
+def test_parts_that_leave_the_region_uncovered_do_not_pass() -> None:
+    from isfgrasp.sim.decomposition import _result, _SurfaceProbe
+
+    mesh = two_boxes()
+    far_face = np.array([[0.03, 0.005, 0.005]])  # face x = 30 mm of the second cube
+    probe = _SurfaceProbe(mesh, far_face, radius=0.003, spacing=2e-4, seed=0)
+    first = trimesh.creation.box(extents=[0.01] * 3)
+    first.apply_translation([0.005, 0.005, 0.005])
+    only_first = [(np.asarray(first.vertices), np.asarray(first.faces, dtype=np.int64))]
+    dec = _result(probe, only_first, "test", None, 1e-4)
+    # no part sticks out, yet the face at x = 30 mm lies 20 mm outside the only part
+    assert not dec.passed
+    assert dec.fill_m == pytest.approx(0.02, abs=1e-3)
+
+
 def test_coacd_parts_are_cached(tmp_path: Path) -> None:
     pytest.importorskip("coacd")
     from isfgrasp.sim.decomposition import coacd_parts
