@@ -262,16 +262,21 @@ def _clip(part: tuple[Array, IntArray], normal: Array, offset: float
     return _hull_of(points)
 
 
-def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> NDArray[np.bool_]:
-    """Which points lie inside the convex part (within ``tol`` metres)."""
+def _planes(part: tuple[Array, IntArray]) -> tuple[Array, Array]:
+    """Outward unit normals and offsets of a convex part's triangles."""
     v, f = part
     tri = v[f]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    centre = v.mean(axis=0)
     off = np.einsum("ij,ij->i", n, tri[:, 0])
-    flip = n @ centre > off  # make the normals point out of the part
+    flip = n @ v.mean(axis=0) > off
     n[flip], off[flip] = -n[flip], -off[flip]
+    return n, off
+
+
+def _inside(part: tuple[Array, IntArray], points: Array, tol: float = 1e-7) -> NDArray[np.bool_]:
+    """Which points lie inside the convex part (within ``tol`` metres)."""
+    n, off = _planes(part)
     inside = np.ones(len(points), dtype=bool)
     for start in range(0, len(points), 8192):  # bounded memory
         chunk = points[start:start + 8192]
@@ -414,12 +419,7 @@ def _shrink(probe: _SurfaceProbe, part: tuple[Array, IntArray], gap: float,
         if not len(h) or h.max() <= -0.5 * gap:
             return part
         v, f = part
-        tri = v[f]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-        off = np.einsum("ij,ij->i", n, tri[:, 0])
-        flip = n @ v.mean(axis=0) > off  # outward
-        n[flip], off[flip] = -n[flip], -off[flip]
+        n, off = _planes(part)
         need = np.zeros(len(f))
         high = h > -gap
         on_face = high & (source >= 0)
@@ -844,18 +844,6 @@ def _intrusion(part: tuple[Array, IntArray], points: Array) -> float:
         depth = (off - points[start:start + 8192] @ n.T).min(axis=1)  # > 0 inside
         deepest = max(deepest, float(depth.max()))
     return deepest
-
-
-def _planes(part: tuple[Array, IntArray]) -> tuple[Array, Array]:
-    """Outward unit normals and offsets of a convex part's triangles."""
-    v, f = part
-    tri = v[f]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    off = np.einsum("ij,ij->i", n, tri[:, 0])
-    flip = n @ v.mean(axis=0) > off
-    n[flip], off[flip] = -n[flip], -off[flip]
-    return n, off
 
 
 def _gap(probe: _SurfaceProbe, parts: list[tuple[Array, IntArray]], tol: float,

@@ -66,6 +66,9 @@ IntArray = NDArray[np.int64]
 _BAKED = ("friction", "torsional_friction", "density", "object_mass", "link_density",
           "timestep", "noslip_iterations", "solref", "solimp", "max_fill", "max_fill_other")
 
+ARENA_MB = 256
+"""MuJoCo arena per simulation (MB): contacts and constraints."""
+
 # collision bits: hand, object, table
 _HAND, _OBJECT, _TABLE = 1, 2, 4
 
@@ -318,6 +321,9 @@ def build_model(
 
     root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    # room for the contacts of a shell of many prisms (MuJoCo drops constraints beyond
+    # its arena, and the fingers then sink into the part); reserved, used as needed
+    ET.SubElement(root, "size", memory=f"{ARENA_MB}M")
     ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
                   solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81",
                   noslip_iterations=str(cfg.noslip_iterations))

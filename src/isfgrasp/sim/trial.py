@@ -375,6 +375,10 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
         if d.time >= cfg.close_time_min and still >= 10:
             break
     closing = float(np.linalg.norm(d.xipos[sm.object_body] - com_start)) * 1e3
+    if any(d.warning[w].number for w in (mj.mjtWarning.mjWARN_CNSTRFULL,
+                                         mj.mjtWarning.mjWARN_CONTACTFULL)):
+        return result(False, "simulator limit: MuJoCo ran out of memory for contacts while "
+                      "the fingers closed (not a verdict on the grasp)", closing=closing)
     touching_bodies, _, _ = sim.contacts()
     touching = tuple(b in touching_bodies for b in sm.finger_bodies)
     if not any(touching):
@@ -394,6 +398,7 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
     check_every = max(1, int(round(0.01 / dt)))
     unstable = (mj.mjtWarning.mjWARN_BADQACC, mj.mjtWarning.mjWARN_BADQPOS,
                 mj.mjtWarning.mjWARN_BADQVEL)
+    full = (mj.mjtWarning.mjWARN_CNSTRFULL, mj.mjtWarning.mjWARN_CONTACTFULL)
 
     def slip() -> tuple[float, float]:
         com, R = sim.object_in_hand()
@@ -423,6 +428,10 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
                     return result(False, f"the simulation became unstable during "
                                   f"{name.replace('_', ' ')}", closing=closing,
                                   touching=touching)
+                if any(d.warning[w].number for w in full):
+                    return result(False, "simulator limit: MuJoCo ran out of memory for "
+                                  f"contacts during {name.replace('_', ' ')} (not a verdict "
+                                  "on the grasp)", closing=closing, touching=touching)
                 mm, deg = slip()
                 if mm > cfg.max_slip_mm:  # decided: stop early
                     failed = (f"slipped more than {cfg.max_slip_mm:g} mm in the hand during "
