@@ -356,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
         f"(floating object, friction {sim_cfg.friction:g}, operating grip force "
         f"{args.grip_force:g} N per finger, lift 10 cm, shake ±30° about x and y); "
         f"{n} objects.{subset} Whole run {run_s / 60:.1f} min"
-        + (f" ({len(parallel)} runs on disjoint objects in parallel, one core each; "
+        + (f" (the longest of {len(parallel)} runs on disjoint objects, one core each; "
            f"{sum(parallel) / 60:.1f} min of runs)." if parallel else ".")
         + ("" if margin else " Force margins not computed (--no-margin)."),
         "",
