@@ -24,7 +24,8 @@ from .trial import settle_on_table, setup_grasp
 if TYPE_CHECKING:
     from ..gripper import Gripper
 
-__all__ = ["simulate_grasps", "resolve_gripper", "contact_region", "free_space"]
+__all__ = ["simulate_grasps", "resolve_gripper", "contact_region", "free_space",
+           "grasp_space"]
 
 logger = logging.getLogger(__name__)
 
@@ -120,12 +121,6 @@ def _link_points(gripper: Gripper, T: np.ndarray, q: np.ndarray, lo: np.ndarray,
     return np.vstack(points)
 
 
-def _surface(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
-    count = int(min(200_000, max(1000, mesh.area / spacing**2)))
-    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
-    return np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
-
-
 def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
                    qs: list[np.ndarray], *, distance: float = 2e-3,
                    spacing: float = 5e-4) -> np.ndarray | None:
@@ -133,16 +128,7 @@ def contact_region(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarr
     its links, so a groove's rims and a palm count as well as the patches -- at one of
     the planned grasps: where the object's decomposition must keep its shape. None when
     no grasp comes that near the object."""
-    surface = _surface(mesh, spacing)
-    lo, hi = surface.min(axis=0) - distance, surface.max(axis=0) + distance
-    near = np.zeros(len(surface), dtype=bool)
-    for T, q in zip(poses, qs, strict=True):
-        points = _link_points(gripper, T, q, lo, hi, spacing)
-        if points is None or not len(points):
-            continue
-        d, _ = KDTree(points).query(surface)
-        near |= d < distance
-    return surface[near] if near.any() else None
+    return grasp_space(gripper, mesh, poses, qs, distance=distance, spacing=spacing)[0]
 
 
 def free_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
@@ -152,18 +138,38 @@ def free_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
     more than ``clearance`` from the object's surface and within ``reach`` of its
     bounding box: space the object does not fill, which its convex parts must leave
     free too (see :func:`isfgrasp.sim.decomposition.decompose`). None if there are none."""
-    surface = _surface(mesh, spacing)
-    lo, hi = surface.min(axis=0) - reach, surface.max(axis=0) + reach
+    return grasp_space(gripper, mesh, poses, qs, clearance=clearance, reach=reach,
+                       spacing=spacing)[1]
+
+
+def grasp_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
+                qs: list[np.ndarray], *, clear: list[bool] | None = None,
+                distance: float = 2e-3, clearance: float = 1e-3, reach: float = 0.02,
+                spacing: float = 5e-4) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """:func:`contact_region` over all grasps and :func:`free_space` over the grasps
+    marked ``clear`` (default: all), from one sampling of the object and of the gripper
+    at each grasp."""
+    count = int(min(200_000, max(1000, mesh.area / spacing**2)))
+    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+    surface = np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
+    pad = max(distance, reach)
+    lo, hi = surface.min(axis=0) - pad, surface.max(axis=0) + pad
     tree = KDTree(surface)
+    near = np.zeros(len(surface), dtype=bool)
     free = []
-    for T, q in zip(poses, qs, strict=True):
+    for i, (T, q) in enumerate(zip(poses, qs, strict=True)):
         points = _link_points(gripper, T, q, lo, hi, spacing)
         if points is None or not len(points):
             continue
-        d, _ = tree.query(points)
-        free.append(points[d > clearance])
+        d, _ = KDTree(points).query(surface)
+        near |= d < distance
+        if clear is None or clear[i]:
+            d, _ = tree.query(points)
+            far = np.all((points >= surface.min(axis=0) - reach)
+                         & (points <= surface.max(axis=0) + reach), axis=1)
+            free.append(points[far & (d > clearance)])
     out = np.vstack(free) if free else np.zeros((0, 3))
-    return out if len(out) else None
+    return (surface[near] if near.any() else None), (out if len(out) else None)
 
 
 def _planned(entry: Mapping[str, Any], joint_names: tuple[str, ...]
@@ -311,15 +317,15 @@ def simulate_grasps(
     poses, qs, clear = [], [], []
     for e in entries:
         try:
-            poses.append(np.asarray(e["pose"], dtype=np.float64).reshape(4, 4))
-            qs.append(np.array([float(e["joints"][n]) for n in g.joint_names]))
-            clear.append(e.get("collision_free") is not False)
+            pose = np.asarray(e["pose"], dtype=np.float64).reshape(4, 4)
+            q_e = np.array([float(e["joints"][n]) for n in g.joint_names])
         except (KeyError, TypeError, ValueError):
             continue
+        poses.append(pose)
+        qs.append(q_e)
+        clear.append(e.get("collision_free") is not False)
     t_model = time.perf_counter()
-    region = contact_region(g, obj.mesh, poses, qs)
-    free = free_space(g, obj.mesh, [T for T, c in zip(poses, clear, strict=True) if c],
-                      [q for q, c in zip(qs, clear, strict=True) if c])
+    region, free = grasp_space(g, obj.mesh, poses, qs, clear=clear)
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
                      object_region=region, object_free=free, geometry=geometry)
     object2world = settle_on_table(sm, config=cfg) if table else None

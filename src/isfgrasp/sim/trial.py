@@ -375,8 +375,8 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
         if d.time >= cfg.close_time_min and still >= 10:
             break
     closing = float(np.linalg.norm(d.xipos[sm.object_body] - com_start)) * 1e3
-    if any(d.warning[w].number for w in (mj.mjtWarning.mjWARN_CNSTRFULL,
-                                         mj.mjtWarning.mjWARN_CONTACTFULL)):
+    full = (mj.mjtWarning.mjWARN_CNSTRFULL, mj.mjtWarning.mjWARN_CONTACTFULL)
+    if any(d.warning[w].number for w in full):
         return result(False, "simulator limit: MuJoCo ran out of memory for contacts while "
                       "the fingers closed (not a verdict on the grasp)", closing=closing)
     touching_bodies, _, _ = sim.contacts()
@@ -398,7 +398,6 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
     check_every = max(1, int(round(0.01 / dt)))
     unstable = (mj.mjtWarning.mjWARN_BADQACC, mj.mjtWarning.mjWARN_BADQPOS,
                 mj.mjtWarning.mjWARN_BADQVEL)
-    full = (mj.mjtWarning.mjWARN_CNSTRFULL, mj.mjtWarning.mjWARN_CONTACTFULL)
 
     def slip() -> tuple[float, float]:
         com, R = sim.object_in_hand()
