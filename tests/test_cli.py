@@ -6,12 +6,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+import jsonschema
 import pytest
 import trimesh
 
 from isfgrasp.cli import main
 from isfgrasp.frames import matrix_from_quaternion_xyzw
 from isfgrasp.io import read_grasps
+
+SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "grasps.schema.json"
 
 
 @pytest.fixture
@@ -31,6 +34,7 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
     assert code == 0
     doc = read_grasps(out)
     assert doc["format"] == "isfgrasp.grasps/1"
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
     assert doc["object"]["scale"] == 0.001
     assert doc["gripper"]["builtin"] == "groove-r10"
     assert doc["grasps"], capsys.readouterr().out
