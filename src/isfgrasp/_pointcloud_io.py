@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +28,29 @@ _PCD_TYPES = {("F", 4), ("F", 8), ("I", 1), ("I", 2), ("I", 4), ("I", 8),
 _PCD_NORMALS = ("normal_x", "normal_y", "normal_z")
 
 
+@dataclass(frozen=True, eq=False)
+class CloudFile:
+    """A point cloud as stored: ``points`` ``(n, 3)`` (NaN rows kept, row-major for an
+    organised cloud), ``normals`` or ``None``, ``shape`` ``(height, width)`` when the cloud
+    is organised (``height > 1``) else ``None``, ``viewpoint`` the sensor pose in the
+    points' frame (PCD ``VIEWPOINT tx ty tz qw qx qy qz`` as a 4x4) or ``None`` when the
+    file gives none."""
+
+    points: Array
+    normals: Array | None
+    shape: tuple[int, int] | None
+    viewpoint: Array | None
+
+
 def read_pcd(path: Path) -> Cloud:
     """Read a PCD file (``DATA ascii`` or ``DATA binary``); fields other than
     ``x y z normal_x normal_y normal_z`` are ignored."""
+    cloud = read_pcd_file(path)
+    return cloud.points, cloud.normals
+
+
+def read_pcd_file(path: Path) -> CloudFile:
+    """Read a PCD file with its ``WIDTH``/``HEIGHT`` and ``VIEWPOINT``."""
     raw = path.read_bytes()
     header: dict[str, list[str]] = {}
     pos = 0
@@ -123,7 +144,67 @@ def read_pcd(path: Path) -> Cloud:
         raise ObjectFormatError(f"DATA is {' '.join(header['DATA'])!r}.", path=path,
                                 field="DATA", fix="use 'DATA ascii' or 'DATA binary'.")
     data = np.column_stack(cols).astype(np.float64) if n else np.zeros((0, len(wanted)))
-    return data[:, :3], (data[:, 3:6] if len(wanted) == 6 else None)
+    shape = None
+    if "WIDTH" in header and "HEIGHT" in header:
+        try:
+            width, height = int(header["WIDTH"][0]), int(header["HEIGHT"][0])
+        except (ValueError, IndexError) as exc:
+            raise ObjectFormatError(f"WIDTH {header['WIDTH']} or HEIGHT {header['HEIGHT']} "
+                                    "is not an integer.", path=path, field="WIDTH",
+                                    fix="write integer WIDTH and HEIGHT.") from exc
+        if height > 1:
+            if width * height != n:
+                raise ObjectFormatError(
+                    f"WIDTH x HEIGHT = {width} x {height} = {width * height} but POINTS is "
+                    f"{n}.", path=path, field="HEIGHT",
+                    fix="an organised cloud has WIDTH * HEIGHT points; an unorganised one "
+                        "HEIGHT 1.")
+            shape = (height, width)
+    viewpoint = (parse_viewpoint(header["VIEWPOINT"], path, "VIEWPOINT")
+                 if "VIEWPOINT" in header else None)
+    return CloudFile(data[:, :3], data[:, 3:6] if len(wanted) == 6 else None, shape, viewpoint)
+
+
+def parse_viewpoint(values: list[str], path: Path, field: str) -> Array:
+    """The 4x4 pose of PCD ``VIEWPOINT tx ty tz qw qx qy qz`` values."""
+    fix = ("write VIEWPOINT tx ty tz qw qx qy qz (translation, then a unit quaternion "
+           "w first), e.g. 'VIEWPOINT 0 0 0 1 0 0 0'.")
+    try:
+        v = np.array([float(x) for x in values], dtype=np.float64)
+    except ValueError as exc:
+        raise ObjectFormatError(f"{' '.join(values)!r} are not numbers.", path=path,
+                                field=field, fix=fix) from exc
+    if v.shape != (7,) or not np.isfinite(v).all():
+        raise ObjectFormatError(f"{' '.join(values)!r} is not 7 finite numbers.", path=path,
+                                field=field, fix=fix)
+    q = v[3:]
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > 1e-3:
+        raise ObjectFormatError(f"the quaternion {q.tolist()} has length {norm:.6g}, not 1.",
+                                path=path, field=field, fix=fix)
+    w, x, y, z = q / norm
+    T = np.eye(4)
+    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    T[:3, 3] = v[:3]
+    return T
+
+
+def ply_header_comments(path: Path) -> list[list[str]]:
+    """The words of the ``comment`` lines of a PLY header (the header only is read)."""
+    out: list[list[str]] = []
+    with path.open("rb") as fh:
+        for _ in range(10_000):
+            line = fh.readline()
+            if not line:
+                break
+            words = line.decode("ascii", errors="replace").split()
+            if words[:1] == ["end_header"]:
+                break
+            if words[:1] == ["comment"]:
+                out.append(words[1:])
+    return out
 
 
 def _loadtxt(text: str) -> Array:

@@ -24,19 +24,25 @@ if TYPE_CHECKING:
     from .gripper import Gripper
     from .planner import Grasp, PlanResult
 
-__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text"]
+__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text",
+           "atomic_write_bytes"]
 
 FORMAT = "isfgrasp.grasps/1"
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temp file + rename)."""
+    """Write ``text`` to ``path`` atomically (temp file + rename), UTF-8."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file + rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
