@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,8 @@ from .sampling import RegretSampler, kmeans_centres, start_pose
 if TYPE_CHECKING:
     from .gripper import Gripper
 
-__all__ = ["PlanConfig", "Grasp", "PlanResult", "Scene", "Planner", "plan_grasps"]
+__all__ = ["PlanConfig", "Grasp", "PlanResult", "Scene", "Planner", "plan_grasps",
+           "GraspConstraints"]
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -178,6 +179,9 @@ class Grasp:
         Grip force per finger the grasp needs to hold the object's weight in every
         direction (:func:`isfgrasp.hold.required_grip_force`); inf when it cannot hold or
         was not evaluated (colliding, a finger without contact, unopposed).
+    placement : object, optional
+        What the planner's constraints found (robot cell: :class:`isfgrasp.cell.Placement`
+        with the pre-grasp, approach, segment held and unseen space); ``None`` otherwise.
     """
 
     gripper2object: Array
@@ -193,6 +197,7 @@ class Grasp:
     fit: FitResult = field(repr=False)
     opposition: float = 0.0
     hold_force: float = float("inf")
+    placement: Any = None
 
     def executable(self, min_coverage: float, max_opposition: float = MAX_OPPOSITION,
                    max_hold_force: float = float("inf")) -> bool:
@@ -201,6 +206,18 @@ class Grasp:
         holding force of at most ``max_hold_force``."""
         return (self.collision_free and bool(np.all(self.coverage >= min_coverage))
                 and self.opposition <= max_opposition and self.hold_force <= max_hold_force)
+
+
+class GraspConstraints(Protocol):
+    """What a setting adds to the planner (the robot cell, :mod:`isfgrasp.cell`): start
+    orientations, a correction of each ISF result, and a check of each evaluated grasp
+    (it may mark the grasp colliding, so the regret learns from it)."""
+
+    def start_rotations(self, rng: np.random.Generator, n: int) -> Array: ...
+
+    def adjust(self, gripper2object: Array, q: Array) -> Array: ...
+
+    def check(self, scene: Scene, grasp: Grasp) -> Grasp: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,9 +259,11 @@ class Planner:
     """Plans grasps of ``gripper`` on objects; settings are stored unchanged and checked
     when :meth:`plan` runs."""
 
-    def __init__(self, gripper: Gripper, config: PlanConfig | None = None) -> None:
+    def __init__(self, gripper: Gripper, config: PlanConfig | None = None, *,
+                 constraints: GraspConstraints | None = None) -> None:
         self.gripper = gripper
         self.config = config or PlanConfig()
+        self.constraints = constraints
 
     def prepare(self, obj: ObjectData) -> Scene:
         """Downsample, estimate normals, build the lookup and collision structures and
@@ -258,19 +277,37 @@ class Planner:
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))
+        mass, com = object_mass(obj, density=cfg.density, mass=cfg.object_mass)
+        return self.scene(prepared, mass=mass, com=com, t0=t0)
+
+    def scene(self, prepared: PreparedObject, *, mass: float, com: Array,
+              collision_points: Array | None = None, clusters: int | None = None,
+              t0: float | None = None) -> Scene:
+        """The per-object structures from surface samples already prepared: lookup grid,
+        collider (the exact mesh test when ``prepared.data`` has a mesh; otherwise the
+        sampled test against ``collision_points``, default the object's points), finger
+        set and ``clusters`` k-means centres (default ``config.clusters``)."""
+        cfg = self.config
+        t0 = time.perf_counter() if t0 is None else t0
+        g = self.gripper
+        obj = prepared.data
+        widths = [g.width(g.lower), g.width(g.upper)]
         reach = 0.5 * max(widths) + 0.005
         index = index_object(prepared.points, prepared.normals, margin=reach,
                              band=max(0.003, 1.5 * cfg.fit.outlier_distance))
-        cloud = (dense_surface_samples(obj.mesh, cfg.collision_spacing, seed=cfg.seed)
-                 if obj.mesh is not None else np.ascontiguousarray(obj.points))
+        if collision_points is not None:
+            cloud = np.ascontiguousarray(collision_points, dtype=np.float64)
+        elif obj.mesh is not None:
+            cloud = dense_surface_samples(obj.mesh, cfg.collision_spacing, seed=cfg.seed)
+        else:
+            cloud = np.ascontiguousarray(obj.points)
         collider = Collider(g, index, mesh=obj.mesh, cloud=cloud,
                             tolerance=cfg.collision_tolerance)
         fingers = finger_set(g, cfg.fit.levels, spacing=cfg.finger_spacing)
-        centres = kmeans_centres(prepared.points, min(cfg.clusters, len(prepared.points)),
-                                 seed=cfg.seed)
-        mass, com = object_mass(obj, density=cfg.density, mass=cfg.object_mass)
+        k = cfg.clusters if clusters is None else int(clusters)
+        centres = kmeans_centres(prepared.points, min(k, len(prepared.points)), seed=cfg.seed)
         return Scene(obj, prepared, index, collider, SurfaceDistance(collider.cloud), fingers,
-                     centres, time.perf_counter() - t0, mass, com)
+                     centres, time.perf_counter() - t0, float(mass), np.asarray(com, float))
 
     def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
                    sample: int = -1) -> Grasp:
@@ -280,8 +317,18 @@ class Planner:
         if not fit.converged or not np.isfinite(fit.error):
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
                          np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0)
-        return self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit, cluster=cluster,
-                             sample=sample)
+        if self.constraints is None:
+            return self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit,
+                                 cluster=cluster, sample=sample)
+        # the constraints correct the pose; settling may undo part of it, so once more
+        pose, q = fit.gripper2object, fit.joints
+        for _ in range(2):
+            pose = self.constraints.adjust(pose, q)
+            grasp = self.evaluate(scene, pose, q, fit=fit, cluster=cluster, sample=sample)
+            pose, q = grasp.gripper2object, grasp.joints
+            if np.allclose(self.constraints.adjust(pose, q), pose, atol=1e-6):
+                break
+        return self.constraints.check(scene, grasp)
 
     def evaluate(self, scene: Scene, gripper2object: Array, q: Array, *, fit: FitResult,
                  cluster: int = -1, sample: int = -1, error_at_grasp: bool = False) -> Grasp:
@@ -350,7 +397,9 @@ class Planner:
         g = self.gripper
         t0 = time.perf_counter()
         rng = np.random.default_rng(cfg.seed)
-        rotations = random_rotations(rng, cfg.samples * cfg.orientation_candidates)
+        n_rot = cfg.samples * cfg.orientation_candidates
+        rotations = (random_rotations(rng, n_rot) if self.constraints is None
+                     else self.constraints.start_rotations(rng, n_rot))
         rotations = rotations.reshape(cfg.samples, cfg.orientation_candidates, 3, 3)
         sampler = RegretSampler(scene.centres, gamma=cfg.gamma)
         q0 = np.array(g.initial, dtype=np.float64)

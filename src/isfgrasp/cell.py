@@ -1,0 +1,624 @@
+"""The robot cell: parts lying on a table, seen by depth cameras, picked from above.
+
+:func:`plan_cell` plans on the unsegmented cloud of one or more views (or on a mesh lying
+on a table, :func:`plan_on_table`). Data flow::
+
+    views (isfgrasp.views) -> preprocess_views: fused points, normals facing their camera
+      -> table plane (given, or RANSAC: tabletop.fit_plane); its points are not the part
+      -> segments above the table (tabletop.segment), their hidden sides completed by
+         reflection (tabletop.mirror_completion), mass and centre of mass per segment
+      -> Planner (ISF etc.) on seen + completed points, with CellConstraints:
+           starts whose approach axis lies in the cone, each ISF result turned back into
+           the cone, and each grasp checked: links above the table, the pre-grasp and the
+           straight path from it collision-free (open hand), the closing fingers clear of
+           the neighbours, the fingers on one segment, its hold with that segment's mass,
+           and where the hand enters space no camera saw free (visibility.SeenSpace)
+      -> ranked: grasps wholly in seen free space first, then those entering unseen space
+         (flagged in the file; dropped with ``unseen="reject"``).
+
+Frames: everything is in the clouds' common (world) frame; a grasp's ``gripper2object``
+is the gripper base in that frame. The approach is the gripper file's ``approach`` axis
+mapped into the world: the hand moves along it from the pre-grasp to the grasp.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pykdtree.kdtree import KDTree
+
+from .errors import InputError, ObjectFormatError
+from .hold import GRAVITY, finger_contacts, required_grip_force
+from .objects import ObjectData, PreparedObject, prepare_object
+from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
+from .tabletop import (
+    fit_plane,
+    height,
+    mirror_completion,
+    plane_from_coefficients,
+    segment,
+    segment_mass,
+)
+from .visibility import SeenSpace, ViewDepth
+
+if TYPE_CHECKING:
+    from .gripper import Gripper
+    from .views import View
+
+__all__ = ["CellConfig", "Placement", "CellPlan", "CellConstraints", "plan_cell",
+           "plan_on_table", "open_joints"]
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """Settings of the robot cell (the planner's own are in ``plan``).
+
+    Attributes
+    ----------
+    plan : PlanConfig
+    table : "auto", (4,) float or None
+        The support plane ``a x + b y + c z + d = 0``: found in the cloud, given, or none.
+    table_band : float, metres
+        Points lower than this above the table are the table's.
+    table_clearance : float, metres
+        Every link sample must stay this far above the table.
+    approach : (3,) float or None
+        World direction the hand moves in towards the grasp; default: down onto the table
+        (minus its normal); with no table, any.
+    approach_cone_deg : float
+        Largest angle between a grasp's approach and ``approach``.
+    pregrasp_distance : float, metres
+        How far the pre-grasp backs off along the approach.
+    open_margin : float, metres
+        The pre-grasp opens the jaw this much wider than the grasp (or to its limit).
+    path_step : float, metres
+        Spacing of the poses tested along the path from the pre-grasp.
+    unseen : {"allow", "reject"}
+        Grasps whose hand enters space no camera saw free: ranked after the others and
+        flagged in the file, or dropped.
+    unseen_tolerance : float, metres
+        Depth behind a seen surface still counted as seen (noise, the finger's clearance).
+    crop : ((3,), (3,)) or None
+        Workspace box (world frame); points outside are dropped.
+    segment_distance : float, metres
+        Points closer than this belong to one part.
+    min_segment_points : int
+    complete : bool
+        Complete each part's hidden side by reflection (clouds).
+    """
+
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    table: Any = "auto"
+    table_band: float = 0.0025
+    table_clearance: float = 0.001
+    approach: tuple[float, float, float] | None = None
+    approach_cone_deg: float = 45.0
+    pregrasp_distance: float = 0.05
+    open_margin: float = 0.01
+    path_step: float = 0.0025
+    unseen: str = "allow"
+    unseen_tolerance: float = 0.002
+    crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    segment_distance: float = 0.004
+    min_segment_points: int = 40
+    complete: bool = True
+
+    def validate(self) -> None:
+        self.plan.validate()
+        checks = [
+            ("table_band", self.table_band >= 0), ("table_clearance", self.table_clearance >= 0),
+            ("approach_cone_deg", 0 <= self.approach_cone_deg <= 180),
+            ("pregrasp_distance", self.pregrasp_distance >= 0),
+            ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
+            ("unseen", self.unseen in ("allow", "reject")),
+            ("unseen_tolerance", self.unseen_tolerance >= 0),
+            ("segment_distance", self.segment_distance > 0),
+            ("min_segment_points", self.min_segment_points >= 1),
+        ]
+        for name, ok in checks:
+            if not ok:
+                raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
+                                 field=f"CellConfig.{name}", fix="see the CellConfig docstring")
+        if self.approach is not None:
+            a = np.asarray(self.approach, dtype=np.float64)
+            if a.shape != (3,) or not np.isfinite(a).all() or np.linalg.norm(a) < 1e-9:
+                raise InputError(f"approach {self.approach!r} is not a non-zero 3-vector",
+                                 field="--approach", fix="give X Y Z of the approach direction")
+
+
+@dataclass(frozen=True, eq=False)
+class Placement:
+    """What the cell found for one grasp (``Grasp.placement``)."""
+
+    ok: bool
+    reason: str | None
+    approach: Array
+    pregrasp: Array
+    open_joints: Array
+    segment: int
+    contact_seen: NDArray[np.bool_]
+    unseen_depth: float
+    unseen_links: tuple[str, ...]
+    path_unseen_depth: float
+    table_clearance: float
+
+    @property
+    def in_unseen(self) -> bool:
+        return bool(self.unseen_links) or self.path_unseen_depth > 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class CellPlan:
+    """Ranked grasps in the cell and what was found in the scene.
+
+    ``result`` is the planner's (``result.grasps`` ranked as the cell ranks them);
+    ``table`` the support plane or ``None``; ``segments`` per part: seen points, completed
+    points, mass (kg), centre of mass; ``viewpoints`` the cameras; ``timing`` seconds.
+    """
+
+    result: PlanResult
+    table: Array | None
+    segments: list[dict[str, Any]]
+    viewpoints: list[Array]
+    approach: Array | None
+    config: CellConfig
+    timing: dict[str, float]
+
+    @property
+    def grasps(self) -> list[Grasp]:
+        return self.result.grasps
+
+
+def open_joints(gripper: Gripper, q: Array, margin: float) -> Array:
+    """Joints opened from ``q`` towards the limit that widens the hand, until the width
+    (two fingers; else the mean distance of the patches from their centre) has grown by
+    ``margin`` or the limit is reached."""
+    lo, hi = gripper.lower, gripper.upper
+
+    def spread(x: Array) -> float:
+        c = gripper.contact_centroids(x)
+        return float(np.linalg.norm(c - c.mean(axis=0), axis=1).mean())
+
+    target = np.where(np.isfinite(hi), hi, q + 0.5)
+    if spread(np.clip(np.where(np.isfinite(lo), lo, q - 0.5), lo, hi)) > spread(
+            np.clip(target, lo, hi)):
+        target = np.where(np.isfinite(lo), lo, q - 0.5)
+    target = np.clip(target, lo, hi)
+    base = spread(q)
+    for t in np.linspace(0.1, 1.0, 10):
+        x = q + t * (target - q)
+        if spread(x) - base >= margin / 2.0:
+            return x
+    return target
+
+
+def _rotation_between(a: Array, b: Array) -> Array:
+    """The least rotation taking unit ``a`` to unit ``b``."""
+    v = np.cross(a, b)
+    s = float(np.linalg.norm(v))
+    c = float(np.clip(a @ b, -1.0, 1.0))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        p = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(p) < 1e-6:
+            p = np.cross(a, [0.0, 1.0, 0.0])
+        p /= np.linalg.norm(p)
+        return 2.0 * np.outer(p, p) - np.eye(3)
+    k = v / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    ang = np.arctan2(s, c)
+    return np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+
+
+class CellConstraints:
+    """The cell's :class:`isfgrasp.planner.GraspConstraints` (see the module docstring)."""
+
+    def __init__(self, gripper: Gripper, config: CellConfig, *, table: Array | None,
+                 approach: Array | None, seen: SeenSpace | None, points: Array,
+                 labels: NDArray[np.int64], observed: NDArray[np.bool_],
+                 masses: Sequence[tuple[float, Array]]) -> None:
+        self.gripper = gripper
+        self.config = config
+        self.table = table
+        self.approach = approach
+        self.seen = seen
+        self.points = points
+        self.labels = labels
+        self.observed = observed
+        self.masses = list(masses)
+        self.tree = KDTree(points)
+        self.cos_cone = float(np.cos(np.radians(config.approach_cone_deg)))
+        self.axis = np.asarray(gripper.approach, dtype=np.float64)
+        self.axis = self.axis / np.linalg.norm(self.axis)
+        from .collision import link_geometry
+
+        self.geometry = link_geometry(gripper)
+        # a link's lowest point is one of its mesh's vertices: the table test is exact
+        geo = self.geometry
+        self._verts = np.concatenate([gripper.link_meshes[n].vertices for n in geo.names])
+        self._vert_link = np.concatenate([np.full(len(gripper.link_meshes[n].vertices), i)
+                                          for i, n in enumerate(geo.names)])
+
+    # -- planner hooks
+    def start_rotations(self, rng: np.random.Generator, n: int) -> Array:
+        from .frames import random_rotations
+
+        if self.approach is None:
+            return random_rotations(rng, n)
+        # approach directions uniform on the cone's cap, then a uniform roll about them
+        cmin = self.cos_cone
+        z = 1.0 - rng.random(n) * (1.0 - cmin)
+        phi = rng.random(n) * 2 * np.pi
+        r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+        local = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+        A = _rotation_between(np.array([0.0, 0.0, 1.0]), self.approach)
+        dirs = local @ A.T
+        roll = rng.random(n) * 2 * np.pi
+        out = np.empty((n, 3, 3))
+        for i in range(n):
+            R0 = _rotation_between(self.axis, dirs[i])
+            k = dirs[i]
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            Rr = np.eye(3) + np.sin(roll[i]) * K + (1 - np.cos(roll[i])) * K @ K
+            out[i] = Rr @ R0
+        return out
+
+    def adjust(self, gripper2object: Array, q: Array) -> Array:
+        """Turn the pose about its contact centre back into the approach cone, then lift it
+        along the table normal until every link clears the table."""
+        T = np.array(gripper2object, dtype=np.float64)
+        if self.approach is not None:
+            a = T[:3, :3] @ self.axis
+            if a @ self.approach < self.cos_cone - 1e-9:
+                perp = a - (a @ self.approach) * self.approach
+                n = float(np.linalg.norm(perp))
+                if n < 1e-9:
+                    perp = np.cross(self.approach, [1.0, 0.0, 0.0])
+                    if np.linalg.norm(perp) < 1e-6:
+                        perp = np.cross(self.approach, [0.0, 1.0, 0.0])
+                    n = float(np.linalg.norm(perp))
+                perp = perp / n
+                ang = np.arccos(np.clip(self.cos_cone, -1.0, 1.0))
+                R = _rotation_between(a, np.cos(ang) * self.approach + np.sin(ang) * perp)
+                c = T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]
+                T[:3, :3] = R @ T[:3, :3]
+                T[:3, 3] = R @ (T[:3, 3] - c) + c
+        if self.table is not None:
+            low = min(self._table_gap(T, q),
+                      self._table_gap(T, open_joints(self.gripper, q, self.config.open_margin)))
+            need = self.config.table_clearance + 0.0005 - low
+            if need > 0:
+                T[:3, 3] += need * self.table[:3]
+        return T
+
+    def _link_points(self, scene: Scene, T: Array, q: Array, rows: NDArray[np.int64] | None
+                     ) -> tuple[Array, NDArray[np.int64]]:
+        geo = self.geometry
+        owner = geo.sample_link if rows is None else geo.sample_link[rows]
+        return self._posed(T, q, rows), owner
+
+    def _table_gap(self, T: Array, q: Array) -> float:
+        """Height of the lowest link vertex above the table at ``T``, ``q``."""
+        assert self.table is not None
+        poses = self.gripper.table.link_poses(q)
+        M = (T @ poses[self.geometry.links])[self._vert_link]
+        world = np.einsum("nij,nj->ni", M[:, :3, :3], self._verts) + M[:, :3, 3]
+        return float(height(self.table, world).min())
+
+    def _posed(self, T: Array, q: Array, rows: NDArray[np.int64] | None) -> Array:
+        """Link samples (all, or ``rows``) at ``T``, ``q`` in the world frame."""
+        geo = self.geometry
+        samples = geo.samples if rows is None else geo.samples[rows]
+        owner = geo.sample_link if rows is None else geo.sample_link[rows]
+        poses = self.gripper.table.link_poses(q)
+        M = (T @ poses[geo.links])[owner]
+        return np.einsum("nij,nj->ni", M[:, :3, :3], samples) + M[:, :3, 3]
+
+    def check(self, scene: Scene, grasp: Grasp) -> Grasp:
+        """Check one evaluated grasp (see the module docstring); a grasp that fails the
+        table, approach-cone, pre-grasp or path test is marked colliding."""
+        cfg = self.config
+        g = self.gripper
+        T, q = grasp.gripper2object, grasp.joints
+        geo = scene.collider.geometry
+        a = T[:3, :3] @ self.axis
+        qo = open_joints(g, q, cfg.open_margin)
+        pre = T.copy()
+        pre[:3, 3] -= cfg.pregrasp_distance * a
+        reason: str | None = None
+        if self.approach is not None and a @ self.approach < self.cos_cone - 1e-6:
+            reason = "approach outside the cone"
+        # the table, at the grasp (all link samples)
+        clearance = np.inf
+        if self.table is not None:
+            clearance = self._table_gap(T, q)
+            if reason is None and clearance < cfg.table_clearance:
+                reason = "a link is below the table"
+        # the segment held and whether each finger's contact was seen
+        seg, seen_f = -1, np.zeros(len(g.fingers), dtype=np.bool_)
+        fingers = g.finger_points(q)
+        segs = []
+        for i, (fp, _) in enumerate(fingers):
+            w = fp @ T[:3, :3].T + T[:3, 3]
+            d, j = self.tree.query(w, k=1)
+            d = np.asarray(d).ravel()
+            j = np.asarray(j).ravel().astype(np.int64)
+            near = d < 0.002
+            if near.any():
+                lab = self.labels[j[near]]
+                segs.append(int(np.bincount(lab[lab >= 0]).argmax()) if (lab >= 0).any()
+                            else -1)
+                seen_f[i] = bool(self.observed[j[near]].mean() >= 0.5)
+            else:
+                segs.append(-1)
+        known = [s for s in segs if s >= 0]
+        if known:
+            seg = max(set(known), key=known.count)
+            if reason is None and len(set(known)) > 1:
+                reason = "the fingers touch two parts"
+        hold = grasp.hold_force
+        if reason is None and grasp.collision_free and np.isfinite(hold) and seg >= 0:
+            mass, com = self.masses[seg]
+            contacts = finger_contacts(scene.collider, T, q, distance=cfg.plan.contact_distance)
+            hold = required_grip_force(contacts, com, mass * GRAVITY, friction=cfg.plan.friction)
+        # unseen space at the grasp
+        rows = scene.collider.guard_rows
+        unseen_depth = 0.0
+        unseen_links: tuple[str, ...] = ()
+        if self.seen is not None:
+            pts, owner = self._link_points(scene, T, q, rows)
+            ex = self.seen.excess(pts)
+            above = (height(self.table, pts) > 0) if self.table is not None else True
+            hid = (ex > cfg.unseen_tolerance) & above
+            if hid.any():
+                unseen_depth = float(np.minimum(ex[hid], 1.0).max())
+                unseen_links = tuple(sorted({geo.names[int(o)] for o in owner[hid]}))
+        # the pre-grasp and the path, open hand; then the closing fingers at the grasp
+        path_unseen = 0.0
+        if reason is None and grasp.collision_free:
+            steps = max(1, int(np.ceil(cfg.pregrasp_distance / cfg.path_step)))
+            tol = scene.collider.tolerance
+            for s in np.linspace(0.0, 1.0, steps + 1):
+                P = T.copy()
+                P[:3, 3] -= s * cfg.pregrasp_distance * a
+                per_link, _ = scene.collider.object_in_links(P, qo)
+                if per_link.min() < -tol:
+                    reason = ("the pre-grasp collides" if s == 1.0 else
+                              "the approach path collides")
+                    break
+                if self.table is not None and self._table_gap(P, qo) < cfg.table_clearance:
+                    reason = "the approach path goes through the table"
+                    break
+                pts, _ = self._link_points(scene, P, qo, rows)
+                if self.seen is not None:
+                    ex = self.seen.excess(pts)
+                    above = height(self.table, pts) > 0 if self.table is not None else True
+                    hid = (ex > cfg.unseen_tolerance) & above
+                    if hid.any():
+                        path_unseen = max(path_unseen, float(np.minimum(ex[hid], 1.0).max()))
+            if reason is None:
+                others = self.points[(self.labels != seg)]
+                for s in (0.25, 0.5, 0.75):
+                    qs = q + s * (qo - q)
+                    if len(others):
+                        per_link, _ = scene.collider.object_in_links(T, qs, points=others)
+                        if per_link.min() < -tol:
+                            reason = "the closing fingers hit a neighbour"
+                            break
+        ok = reason is None
+        placement = Placement(ok, reason, a, pre, qo, seg, seen_f, unseen_depth, unseen_links,
+                              path_unseen, clearance)
+        return replace(grasp, collision_free=grasp.collision_free and ok, hold_force=hold,
+                       placement=placement)
+
+
+def _rank(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
+    pc = cfg.plan
+    ranked = rank_grasps(result.samples, min_coverage=pc.min_coverage,
+                         merge_distance=pc.merge_distance, merge_angle_deg=pc.merge_angle_deg,
+                         max_hold_force=pc.grip_force / pc.hold_safety, rank_by=pc.rank_by,
+                         preferred_coverage=pc.preferred_coverage)
+
+    def tier(gr: Grasp) -> int:
+        p = gr.placement
+        if p is None:
+            return 0
+        return int(p.in_unseen) + int(not bool(np.all(p.contact_seen)))
+
+    ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
+    if cfg.unseen == "reject":
+        ranked = [r for r in ranked if r.placement is None or not r.placement.in_unseen]
+    return ranked
+
+
+def _views_points(views: Sequence[View]) -> list[Array]:
+    return [np.asarray(v.points, dtype=np.float64) for v in views]
+
+
+def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None = None
+              ) -> CellPlan:
+    """Plan grasps on the unsegmented cloud of ``views`` (see the module docstring).
+
+    Raises
+    ------
+    ObjectFormatError
+        No views; no plane found (``table="auto"``); nothing above the table; a viewpoint
+        inside the scene; a view that sees no part.
+    """
+    from .views import preprocess_views
+
+    cfg = config or CellConfig()
+    cfg.validate()
+    if not views:
+        raise ObjectFormatError("no view given.", field="views", fix="give one or more clouds.")
+    t0 = time.perf_counter()
+    pc = cfg.plan
+    prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop)
+    eyes = [np.asarray(v.viewpoint, dtype=np.float64) for v in views]
+    up = np.mean(eyes, axis=0)
+    pts, nrm = prep.points, prep.normals
+    table = _table(cfg, pts, up, views)
+    keep = np.ones(len(pts), dtype=np.bool_)
+    if table is not None:
+        keep = height(table, pts) > cfg.table_band
+    if keep.sum() < cfg.min_segment_points:
+        raise ObjectFormatError(f"only {int(keep.sum())} points lie above the table: the "
+                                "cloud shows no part.", path=_paths(views), field="points",
+                                fix="check the crop and the camera pose, or give --table.")
+    obj_pts, obj_nrm, obj_view = pts[keep], nrm[keep], prep.view_index[keep]
+    segs = segment(obj_pts, distance=cfg.segment_distance,
+                   min_points=cfg.min_segment_points)
+    if segs.count == 0:
+        raise ObjectFormatError("no part found above the table (every group of points is "
+                                f"smaller than {cfg.min_segment_points}).", path=_paths(views),
+                                field="points", fix="check the crop, or lower min_segment_points")
+    for i, e in enumerate(eyes):
+        d, _ = KDTree(obj_pts).query(e[None, :], k=1)
+        if float(np.asarray(d).ravel()[0]) < 0.02:
+            raise ObjectFormatError(f"viewpoint {e.tolist()} lies inside the scene (2 cm from "
+                                    "a part's points).", path=_path(views[i]),
+                                    field="viewpoint", fix="give the camera's position in the "
+                                    "clouds' frame.")
+    for i in range(len(views)):
+        if not np.any((obj_view == i) & (segs.labels >= 0)):
+            raise ObjectFormatError("this view sees no part above the table.",
+                                    path=_path(views[i]), field="points",
+                                    fix="check its camera pose, or leave the view out.")
+    seen = SeenSpace([ViewDepth(p, e) for p, e in zip(_views_points(views), eyes, strict=True)])
+    t_scene = time.perf_counter()
+    lab = segs.labels
+    good = lab >= 0
+    obj_pts, obj_nrm, lab = obj_pts[good], obj_nrm[good], lab[good]
+    comp_p, comp_n, comp_l = [obj_pts], [obj_nrm], [lab]
+    observed = [np.ones(len(obj_pts), dtype=np.bool_)]
+    seg_info: list[dict[str, Any]] = []
+    masses: list[tuple[float, Array]] = []
+    for s in range(segs.count):
+        sp, sn = obj_pts[lab == s], obj_nrm[lab == s]
+        cp, cn, contra = (np.zeros((0, 3)), np.zeros((0, 3)), 1.0)
+        if cfg.complete and table is not None:
+            cp, cn, contra = mirror_completion(sp, sn, table, seen, spacing=pc.spacing,
+                                               tolerance=cfg.unseen_tolerance, seed=pc.seed)
+        comp_p.append(cp)
+        comp_n.append(cn)
+        comp_l.append(np.full(len(cp), s, dtype=np.int64))
+        observed.append(np.zeros(len(cp), dtype=np.bool_))
+        m, com = _segment_mass(np.concatenate([sp, cp]), table, pc)
+        masses.append((m, com))
+        seg_info.append({"points": int(len(sp)), "completed_points": int(len(cp)),
+                         "mirror_contradiction": float(contra), "mass_kg": m,
+                         "com": com, "centroid": sp.mean(axis=0)})
+    all_p = np.ascontiguousarray(np.concatenate(comp_p))
+    all_n = np.ascontiguousarray(np.concatenate(comp_n))
+    all_l = np.concatenate(comp_l)
+    all_obs = np.concatenate(observed)
+    data = ObjectData(None, 1.0, all_p, all_n, None)
+    prepared = PreparedObject(data, all_p, all_n, pc.spacing)
+    approach = _approach(cfg, table)
+    big = int(np.argmax([m for m, _ in masses]))
+    cons = CellConstraints(gripper, cfg, table=table, approach=approach, seen=seen,
+                           points=all_p, labels=all_l, observed=all_obs, masses=masses)
+    planner = Planner(gripper, pc, constraints=cons)
+    scene = planner.scene(prepared, mass=masses[big][0], com=masses[big][1],
+                          clusters=max(pc.clusters, 2 * segs.count), t0=t_scene)
+    t_prep = time.perf_counter() - t0
+    result = planner.plan(scene)
+    ranked = _rank(result, cfg)
+    result = replace(result, grasps=ranked,
+                     timing={"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]})
+    return CellPlan(result, table, seg_info, eyes, approach, cfg,
+                    {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]})
+
+
+def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
+                  config: CellConfig | None = None) -> CellPlan:
+    """Plan on a whole mesh (or a complete cloud) lying on a table: the cell's checks
+    (table, approach cone, pre-grasp and path) with nothing unseen; ``obj`` in the world
+    frame, ``table`` its plane."""
+    cfg = config or CellConfig()
+    cfg.validate()
+    t0 = time.perf_counter()
+    pc = cfg.plan
+    prepared = prepare_object(obj, spacing=pc.spacing)
+    plane = plane_from_coefficients(table)
+    up_pts = prepared.points
+    if np.median(height(plane, up_pts)) < 0:
+        plane = -plane
+    keep = height(plane, prepared.points) > 0.0
+    prepared = PreparedObject(obj, np.ascontiguousarray(prepared.points[keep]),
+                              np.ascontiguousarray(prepared.normals[keep]), pc.spacing)
+    mass, com = object_mass(obj, density=pc.density, mass=pc.object_mass)
+    approach = _approach(cfg, plane)
+    cons = CellConstraints(gripper, cfg, table=plane, approach=approach, seen=None,
+                           points=prepared.points, labels=np.zeros(len(prepared.points),
+                                                                   dtype=np.int64),
+                           observed=np.ones(len(prepared.points), dtype=np.bool_),
+                           masses=[(mass, com)])
+    planner = Planner(gripper, pc, constraints=cons)
+    scene = planner.scene(prepared, mass=mass, com=com, t0=t0)
+    result = planner.plan(scene)
+    ranked = _rank(result, cfg)
+    result = replace(result, grasps=ranked)
+    info = [{"points": int(len(prepared.points)), "completed_points": 0,
+             "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,
+             "centroid": prepared.points.mean(axis=0)}]
+    return CellPlan(result, plane, info, [], approach, cfg, dict(result.timing))
+
+
+def _segment_mass(points: Array, table: Array | None, pc: PlanConfig) -> tuple[float, Array]:
+    if pc.object_mass is not None:
+        return float(pc.object_mass), points.mean(axis=0)
+    if table is None:
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            vol = float(ConvexHull(points).volume)
+        except (QhullError, ValueError):
+            vol = 0.0
+        if vol <= 0:
+            raise ObjectFormatError("a part has no volume to weigh.", field="mass",
+                                    fix="pass the part's mass with --mass.")
+        return pc.density * vol, points.mean(axis=0)
+    m, com, _ = segment_mass(points, table, density=pc.density)
+    return m, com
+
+
+def _approach(cfg: CellConfig, table: Array | None) -> Array | None:
+    if cfg.approach is not None:
+        a = np.asarray(cfg.approach, dtype=np.float64)
+        return a / np.linalg.norm(a)
+    if table is not None:
+        return -table[:3]
+    return None
+
+
+def _table(cfg: CellConfig, pts: Array, up: Array, views: Sequence[View]) -> Array | None:
+    if cfg.table is None or (isinstance(cfg.table, str) and cfg.table == "none"):
+        return None
+    if isinstance(cfg.table, str):
+        if cfg.table != "auto":
+            raise InputError(f"table = {cfg.table!r}", field="--table",
+                             fix="give 'auto', 'none' or four numbers A B C D")
+        plane, _ = fit_plane(pts, band=max(0.0015, cfg.table_band * 0.6), seed=cfg.plan.seed,
+                             up_towards=up, path=_paths(views))
+        return plane
+    return plane_from_coefficients(cfg.table, up_towards=up)
+
+
+def _path(view: View) -> str | None:
+    return None if view.path is None else str(view.path)
+
+
+def _paths(views: Sequence[View]) -> str | None:
+    ps = [str(v.path) for v in views if v.path is not None]
+    return ", ".join(ps) if ps else None

@@ -1,0 +1,242 @@
+"""Parts lying on a table, seen in a point cloud: the support plane, the parts' segments, the
+hidden side of each part, and its mass.
+
+- :func:`fit_plane`: the dominant plane of a cloud by RANSAC (three-point hypotheses, the most
+  inliers within a band), refined by a least-squares fit of its inliers; the normal is turned
+  to face the cameras.
+- :func:`segment`: the points above the table split into parts by Euclidean clustering
+  (connected components of the graph joining points closer than a distance).
+- :func:`mirror_completion`: the hidden side of a part lying on a table, completed by
+  reflecting the seen points about a vertical plane (a plane that contains the table
+  normal). Among vertical planes the one is chosen whose reflected points contradict the
+  cameras least: a reflected point the cameras saw free space at is evidence against the
+  plane (after Bohg et al., "Mind the gap", 2011). Reflected points that fall where the
+  cameras saw free space, or next to seen points, are dropped.
+- :func:`segment_mass`: the mass and centre of mass of a segment from the convex hull of its
+  seen and completed points and of its lowest points dropped onto the table (the part rests
+  on it; its underside is never seen).
+
+Planes are ``(a, b, c, d)`` with ``(a, b, c)`` a unit normal pointing up, away from the
+table, and ``n . x + d = 0`` on it; ``n . x + d`` is a point's height above it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pykdtree.kdtree import KDTree
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .errors import ObjectFormatError
+from .visibility import SeenSpace
+
+__all__ = ["fit_plane", "plane_from_coefficients", "Segments", "segment", "mirror_completion",
+           "segment_mass", "height"]
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+def height(plane: Array, points: Array) -> Array:
+    """Signed height of ``points`` above ``plane`` (metres)."""
+    return np.asarray(points) @ plane[:3] + plane[3]
+
+
+def plane_from_coefficients(coefficients: ArrayLike, *, up_towards: ArrayLike | None = None,
+                            field: str = "table") -> Array:
+    """``(a, b, c, d)`` normalised to a unit normal, turned to face ``up_towards`` if given."""
+    p = np.asarray(coefficients, dtype=np.float64).ravel()
+    if p.shape != (4,) or not np.isfinite(p).all() or np.linalg.norm(p[:3]) < 1e-9:
+        raise ObjectFormatError(f"the plane {coefficients!r} is not four finite numbers "
+                                "A B C D with a non-zero normal (A, B, C).", field=field,
+                                fix="give the table as A B C D with A x + B y + C z + D = 0, "
+                                    "or 'auto' to find it in the cloud.")
+    p = p / np.linalg.norm(p[:3])
+    if up_towards is not None and height(p, np.asarray(up_towards, np.float64)) < 0:
+        p = -p
+    return p
+
+
+def fit_plane(points: Array, *, band: float = 0.002, iterations: int = 300, seed: int = 0,
+              up_towards: ArrayLike | None = None, min_inliers: float = 0.05,
+              path: str | None = None) -> tuple[Array, NDArray[np.bool_]]:
+    """The dominant plane of ``points`` and its inlier mask.
+
+    RANSAC: ``iterations`` planes through three random points; the one with the most points
+    within ``band`` wins and is refit by least squares (total, through its inliers' centroid)
+    to the points within ``band`` of it, twice. The normal is turned towards ``up_towards``
+    (the cameras) when given.
+
+    Raises
+    ------
+    ObjectFormatError
+        Fewer than ``min_inliers`` of the points (or fewer than 100) lie on any plane.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < 100:
+        raise ObjectFormatError(f"only {len(pts)} points: too few to find the table.",
+                                path=path, field="table",
+                                fix="give the table plane as --table A B C D, or a fuller cloud.")
+    rng = np.random.default_rng(seed)
+    sub = pts[rng.choice(len(pts), size=min(len(pts), 20000), replace=False)]
+    tri = sub[rng.integers(0, len(sub), size=(iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12
+    n = n[ok] / norm[ok, None]
+    d = -np.einsum("ij,ij->i", n, tri[ok, 0])
+    counts = np.zeros(len(n), dtype=np.int64)
+    for s in range(0, len(n), 32):
+        counts[s:s + 32] = (np.abs(sub @ n[s:s + 32].T + d[s:s + 32]) < band).sum(axis=0)
+    best = int(np.argmax(counts))
+    plane = np.append(n[best], d[best])
+    for _ in range(2):
+        inl = np.abs(height(plane, pts)) < band
+        if inl.sum() < 3:
+            break
+        c = pts[inl].mean(axis=0)
+        _, _, vt = np.linalg.svd(pts[inl] - c, full_matrices=False)
+        normal = vt[2]
+        plane = np.append(normal, -normal @ c)
+    inl = np.abs(height(plane, pts)) < band
+    if inl.sum() < max(100, min_inliers * len(pts)):
+        raise ObjectFormatError(f"no plane found: the best holds {int(inl.sum())} of "
+                                f"{len(pts)} points within {band * 1e3:g} mm.", path=path,
+                                field="table", fix="give the table plane as --table A B C D, "
+                                                   "or --table none if there is no table.")
+    if up_towards is not None and height(plane, np.asarray(up_towards, np.float64)) < 0:
+        plane = -plane
+    return plane, inl
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """Parts found above the table.
+
+    ``labels`` (n,) gives each input point its segment (``-1``: dropped, too small a
+    segment); segment ``i`` has ``sizes[i]`` points.
+    """
+
+    labels: NDArray[np.int64]
+    sizes: NDArray[np.int64]
+
+    @property
+    def count(self) -> int:
+        return len(self.sizes)
+
+
+def segment(points: Array, *, distance: float = 0.004, min_points: int = 50) -> Segments:
+    """Euclidean clustering: connected components of the graph joining points closer than
+    ``distance``; components of fewer than ``min_points`` are dropped (label ``-1``),
+    the rest numbered by decreasing size."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    n = len(pts)
+    if n == 0:
+        return Segments(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    k = min(12, n)
+    dist, idx = KDTree(pts).query(pts, k=k)
+    dist = dist.reshape(n, k)
+    idx = idx.reshape(n, k).astype(np.int64)
+    close = dist < distance
+    rows = np.repeat(np.arange(n), k)[close.ravel()]
+    cols = idx.ravel()[close.ravel()]
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    counts = np.bincount(comp)
+    order = np.argsort(-counts, kind="stable")
+    order = order[counts[order] >= min_points]
+    remap = np.full(len(counts), -1, dtype=np.int64)
+    remap[order] = np.arange(len(order))
+    return Segments(remap[comp], counts[order].astype(np.int64))
+
+
+def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
+                      spacing: float, tolerance: float = 0.002, angles: int = 36,
+                      max_points: int = 600, min_hidden: float = 0.25, seed: int = 0
+                      ) -> tuple[Array, Array, float]:
+    """The hidden side of one part: ``(points, normals, contradiction)`` of its seen points
+    reflected about the best vertical plane, keeping only reflections that land where the
+    cameras did not see (and not within ``1.5 spacing`` of a seen point); ``contradiction``
+    is the share of reflected points the best plane puts in seen free space.
+
+    The search: for ``angles`` directions ``u`` in the table plane and offsets ``c`` every
+    ``spacing`` across the part (and half its width beyond), the share of the reflections
+    ``p - 2 (u . p - c) u`` of a subsample that the cameras saw as free (more than
+    ``tolerance`` in front of a seen surface), among the planes that put at least
+    ``min_hidden`` of them behind a seen surface (a plane the part is symmetric about in its
+    seen side adds nothing). The least wins; ties go to the plane through the part's middle.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < 10:
+        return np.zeros((0, 3)), np.zeros((0, 3)), 1.0
+    rng = np.random.default_rng(seed)
+    sub = pts[rng.choice(len(pts), size=min(len(pts), max_points), replace=False)]
+    up = plane[:3]
+    a = np.cross(up, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 0.1:
+        a = np.cross(up, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(up, a)
+    best = (np.inf, np.inf, None, 0.0)
+    for t in np.linspace(0.0, np.pi, angles, endpoint=False):
+        u = np.cos(t) * a + np.sin(t) * b
+        s = sub @ u
+        lo, hi = float(s.min()), float(s.max())
+        mid = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo)
+        offsets = np.arange(lo, hi + half + spacing, spacing)
+        refl = sub[None, :, :] - 2.0 * (s[None, :, None] - offsets[:, None, None]) * u
+        ex = seen.excess(refl.reshape(-1, 3)).reshape(len(offsets), -1)
+        free = (ex < -tolerance).mean(axis=1)
+        hidden = (ex > tolerance).mean(axis=1)
+        # a plane that maps the seen side onto itself (a part symmetric about it) completes
+        # nothing: it must put at least ``min_hidden`` of the reflections where no camera saw
+        score = free + (hidden < min_hidden)
+        j = int(np.argmin(score + 1e-3 * np.abs(offsets - mid) / max(half, 1e-9)))
+        key = (round(float(score[j]), 3), abs(float(offsets[j]) - mid))
+        if key < best[:2]:
+            best = (key[0], key[1], u, float(offsets[j]))
+    _, _, u, c = best
+    assert u is not None
+    s = pts @ u
+    refl = pts - 2.0 * (s - c)[:, None] * u
+    rn = normals - 2.0 * (normals @ u)[:, None] * u
+    keep = ~seen.free(refl, tolerance=tolerance)
+    keep &= height(plane, refl) > 0
+    if keep.any():
+        d, _ = KDTree(pts).query(refl[keep], k=1)
+        idx = np.flatnonzero(keep)
+        keep[idx[np.asarray(d).ravel() < 1.5 * spacing]] = False
+    return (np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep]),
+            float(best[0]))
+
+
+def segment_mass(points: Array, plane: Array, *, density: float, low_share: float = 0.25
+                 ) -> tuple[float, Array, float]:
+    """``(mass kg, centre of mass (3,), volume m^3)`` of one part from the convex hull of
+    ``points`` (seen and completed) and of the points in its lowest ``low_share`` of height
+    dropped onto the table plane. Raises :class:`ObjectFormatError` for a flat segment."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(points, dtype=np.float64)
+    h = height(plane, pts)
+    low = h <= h.min() + low_share * (h.max() - h.min())
+    foot = pts[low] - h[low, None] * plane[:3]
+    allp = np.concatenate([pts, foot])
+    try:
+        hull = ConvexHull(allp)
+    except (QhullError, ValueError) as e:
+        raise ObjectFormatError(f"a part of {len(pts)} points has no volume ({e}).",
+                                field="mass", fix="pass the part's mass with --mass.") from None
+    vol = float(hull.volume)
+    # centroid of the hull solid: tetrahedra from an interior point
+    c0 = allp[hull.vertices].mean(axis=0)
+    tri = allp[hull.simplices]
+    v = np.abs(np.einsum("ij,ij->i", tri[:, 0] - c0,
+                         np.cross(tri[:, 1] - c0, tri[:, 2] - c0))) / 6.0
+    com = ((tri.sum(axis=1) + c0) / 4.0 * v[:, None]).sum(axis=0) / max(v.sum(), 1e-300)
+    return density * vol, com, vol
