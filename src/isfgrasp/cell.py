@@ -51,8 +51,9 @@ if TYPE_CHECKING:
     from .gripper import Gripper
     from .views import View
 
-__all__ = ["CellConfig", "Placement", "CellPlan", "CellConstraints", "plan_cell",
-           "plan_on_table", "open_joints"]
+__all__ = ["CellConfig", "Placement", "CellPlan", "CellConstraints", "Observation", "observe",
+           "plan_cell",
+           "plan_on_table", "open_joints", "cell_document"]
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -155,6 +156,30 @@ class Placement:
     def in_unseen(self) -> bool:
         return bool(self.unseen_links) or self.path_unseen_depth > 0.0
 
+    def to_json(self, gripper: Gripper) -> dict[str, Any]:
+        """The grasp file's cell fields of this grasp (see docs/grasp-output.md)."""
+        from .frames import quaternion_xyzw_from_matrix
+
+        P = self.pregrasp
+        return {
+            "pregrasp_pose": [[float(x) for x in row] for row in P],
+            "pregrasp_position": [float(x) for x in P[:3, 3]],
+            "pregrasp_quaternion_xyzw": [float(x) for x in quaternion_xyzw_from_matrix(P)],
+            "open_joints": {n: float(v) for n, v in zip(gripper.joint_names, self.open_joints,
+                                                         strict=True)},
+            "approach": [float(x) for x in self.approach],
+            "segment": int(self.segment),
+            "contact_seen": {f.link: bool(s) for f, s in zip(gripper.fingers, self.contact_seen,
+                                                             strict=True)},
+            "in_unseen": self.in_unseen,
+            "unseen_links": list(self.unseen_links),
+            "unseen_depth_mm": float(self.unseen_depth * 1e3),
+            "path_unseen_depth_mm": float(self.path_unseen_depth * 1e3),
+            "table_clearance_mm": (None if not np.isfinite(self.table_clearance)
+                                   else float(self.table_clearance * 1e3)),
+            "cell_check": "ok" if self.ok else self.reason,
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class CellPlan:
@@ -178,27 +203,63 @@ class CellPlan:
         return self.result.grasps
 
 
+def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | None],
+                  builtin: str | None = None, include_colliding: bool = False,
+                  total_s: float | None = None, object_path: str | None = None,
+                  scale: float = 1.0) -> dict[str, Any]:
+    """The grasps file of a cell plan: the ordinary document (:func:`isfgrasp.io.
+    grasps_document`) with the scene (support plane, viewpoints, segments, approach) and,
+    per grasp, the pre-grasp, approach, segment held and what of the hand was unseen."""
+    from .io import grasps_document
+
+    cfg = plan.config
+    doc = grasps_document(plan.result, gripper, object_path=object_path, scale=scale,
+                          builtin=builtin, include_colliding=include_colliding, total_s=total_s)
+    doc["object"]["frame"] = "world: the clouds' common frame"
+    doc["object"]["views"] = list(sources)
+    doc["scene"] = {
+        "table": None if plan.table is None else [float(x) for x in plan.table],
+        "table_found": isinstance(cfg.table, str) and cfg.table == "auto",
+        "viewpoints": [[float(x) for x in e] for e in plan.viewpoints],
+        "approach": None if plan.approach is None else [float(x) for x in plan.approach],
+        "approach_cone_deg": cfg.approach_cone_deg,
+        "pregrasp_distance_m": cfg.pregrasp_distance,
+        "open_margin_m": cfg.open_margin,
+        "unseen": cfg.unseen,
+        "unseen_tolerance_m": cfg.unseen_tolerance,
+        "table_clearance_m": cfg.table_clearance,
+        "segments": [{"points": s["points"], "completed_points": s["completed_points"],
+                      "mass_kg": float(s["mass_kg"]),
+                      "centre_of_mass": [float(x) for x in s["com"]],
+                      "centroid": [float(x) for x in s["centroid"]]} for s in plan.segments],
+    }
+    return doc
+
+
 def open_joints(gripper: Gripper, q: Array, margin: float) -> Array:
-    """Joints opened from ``q`` towards the limit that widens the hand, until the width
-    (two fingers; else the mean distance of the patches from their centre) has grown by
-    ``margin`` or the limit is reached."""
+    """Joints opened from ``q`` towards the limit that widens the hand, until the patches'
+    mean distance from their centre (half the width with two fingers) has grown by
+    ``margin / 2`` or the limit is reached (bisection on the straight joint path)."""
     lo, hi = gripper.lower, gripper.upper
 
     def spread(x: Array) -> float:
         c = gripper.contact_centroids(x)
         return float(np.linalg.norm(c - c.mean(axis=0), axis=1).mean())
 
-    target = np.where(np.isfinite(hi), hi, q + 0.5)
-    if spread(np.clip(np.where(np.isfinite(lo), lo, q - 0.5), lo, hi)) > spread(
-            np.clip(target, lo, hi)):
-        target = np.where(np.isfinite(lo), lo, q - 0.5)
-    target = np.clip(target, lo, hi)
+    up = np.clip(np.where(np.isfinite(hi), hi, q + 0.5), lo, hi)
+    down = np.clip(np.where(np.isfinite(lo), lo, q - 0.5), lo, hi)
+    target = up if spread(up) >= spread(down) else down
     base = spread(q)
-    for t in np.linspace(0.1, 1.0, 10):
-        x = q + t * (target - q)
-        if spread(x) - base >= margin / 2.0:
-            return x
-    return target
+    if spread(target) - base <= margin / 2.0:
+        return target
+    a, b = 0.0, 1.0
+    for _ in range(6):
+        m = 0.5 * (a + b)
+        if spread(q + m * (target - q)) - base >= margin / 2.0:
+            b = m
+        else:
+            a = m
+    return q + b * (target - q)
 
 
 def _rotation_between(a: Array, b: Array) -> Array:
@@ -243,11 +304,11 @@ class CellConstraints:
         from .collision import link_geometry
 
         self.geometry = link_geometry(gripper)
-        # a link's lowest point is one of its mesh's vertices: the table test is exact
+        # a link's lowest point is a vertex of its convex hull: the table test is exact
         geo = self.geometry
-        self._verts = np.concatenate([gripper.link_meshes[n].vertices for n in geo.names])
-        self._vert_link = np.concatenate([np.full(len(gripper.link_meshes[n].vertices), i)
-                                          for i, n in enumerate(geo.names)])
+        hulls = [np.asarray(gripper.link_meshes[n].convex_hull.vertices) for n in geo.names]
+        self._verts = np.concatenate(hulls)
+        self._vert_link = np.concatenate([np.full(len(h), i) for i, h in enumerate(hulls)])
 
     # -- planner hooks
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array:
@@ -326,11 +387,12 @@ class CellConstraints:
 
     def check(self, scene: Scene, grasp: Grasp) -> Grasp:
         """Check one evaluated grasp (see the module docstring); a grasp that fails the
-        table, approach-cone, pre-grasp or path test is marked colliding."""
+        table, approach-cone, pre-grasp or path test is marked colliding. The path and
+        unseen-space tests run only for grasps that would otherwise be executable."""
         cfg = self.config
+        pc = cfg.plan
         g = self.gripper
         T, q = grasp.gripper2object, grasp.joints
-        geo = scene.collider.geometry
         a = T[:3, :3] @ self.axis
         qo = open_joints(g, q, cfg.open_margin)
         pre = T.copy()
@@ -338,88 +400,102 @@ class CellConstraints:
         reason: str | None = None
         if self.approach is not None and a @ self.approach < self.cos_cone - 1e-6:
             reason = "approach outside the cone"
-        # the table, at the grasp (all link samples)
         clearance = np.inf
         if self.table is not None:
-            clearance = self._table_gap(T, q)
+            clearance = min(self._table_gap(T, q), self._table_gap(T, qo))
             if reason is None and clearance < cfg.table_clearance:
                 reason = "a link is below the table"
-        # the segment held and whether each finger's contact was seen
-        seg, seen_f = -1, np.zeros(len(g.fingers), dtype=np.bool_)
-        fingers = g.finger_points(q)
-        segs = []
-        for i, (fp, _) in enumerate(fingers):
-            w = fp @ T[:3, :3].T + T[:3, 3]
-            d, j = self.tree.query(w, k=1)
-            d = np.asarray(d).ravel()
-            j = np.asarray(j).ravel().astype(np.int64)
-            near = d < 0.002
-            if near.any():
-                lab = self.labels[j[near]]
-                segs.append(int(np.bincount(lab[lab >= 0]).argmax()) if (lab >= 0).any()
-                            else -1)
-                seen_f[i] = bool(self.observed[j[near]].mean() >= 0.5)
-            else:
-                segs.append(-1)
-        known = [s for s in segs if s >= 0]
-        if known:
-            seg = max(set(known), key=known.count)
-            if reason is None and len(set(known)) > 1:
-                reason = "the fingers touch two parts"
+        seg, seen_f, two = self._held(T, q)
+        if reason is None and two:
+            reason = "the fingers touch two parts"
         hold = grasp.hold_force
         if reason is None and grasp.collision_free and np.isfinite(hold) and seg >= 0:
             mass, com = self.masses[seg]
-            contacts = finger_contacts(scene.collider, T, q, distance=cfg.plan.contact_distance)
-            hold = required_grip_force(contacts, com, mass * GRAVITY, friction=cfg.plan.friction)
-        # unseen space at the grasp
-        rows = scene.collider.guard_rows
+            contacts = finger_contacts(scene.collider, T, q, distance=pc.contact_distance)
+            hold = required_grip_force(contacts, com, mass * GRAVITY, friction=pc.friction)
         unseen_depth = 0.0
         unseen_links: tuple[str, ...] = ()
-        if self.seen is not None:
-            pts, owner = self._link_points(scene, T, q, rows)
-            ex = self.seen.excess(pts)
-            above = (height(self.table, pts) > 0) if self.table is not None else True
-            hid = (ex > cfg.unseen_tolerance) & above
-            if hid.any():
-                unseen_depth = float(np.minimum(ex[hid], 1.0).max())
-                unseen_links = tuple(sorted({geo.names[int(o)] for o in owner[hid]}))
-        # the pre-grasp and the path, open hand; then the closing fingers at the grasp
         path_unseen = 0.0
-        if reason is None and grasp.collision_free:
-            steps = max(1, int(np.ceil(cfg.pregrasp_distance / cfg.path_step)))
-            tol = scene.collider.tolerance
-            for s in np.linspace(0.0, 1.0, steps + 1):
-                P = T.copy()
-                P[:3, 3] -= s * cfg.pregrasp_distance * a
-                per_link, _ = scene.collider.object_in_links(P, qo)
-                if per_link.min() < -tol:
-                    reason = ("the pre-grasp collides" if s == 1.0 else
-                              "the approach path collides")
-                    break
-                if self.table is not None and self._table_gap(P, qo) < cfg.table_clearance:
-                    reason = "the approach path goes through the table"
-                    break
-                pts, _ = self._link_points(scene, P, qo, rows)
-                if self.seen is not None:
-                    ex = self.seen.excess(pts)
-                    above = height(self.table, pts) > 0 if self.table is not None else True
-                    hid = (ex > cfg.unseen_tolerance) & above
-                    if hid.any():
-                        path_unseen = max(path_unseen, float(np.minimum(ex[hid], 1.0).max()))
-            if reason is None:
-                others = self.points[(self.labels != seg)]
-                for s in (0.25, 0.5, 0.75):
-                    qs = q + s * (qo - q)
-                    if len(others):
-                        per_link, _ = scene.collider.object_in_links(T, qs, points=others)
-                        if per_link.min() < -tol:
-                            reason = "the closing fingers hit a neighbour"
-                            break
-        ok = reason is None
-        placement = Placement(ok, reason, a, pre, qo, seg, seen_f, unseen_depth, unseen_links,
-                              path_unseen, clearance)
-        return replace(grasp, collision_free=grasp.collision_free and ok, hold_force=hold,
+        candidate = replace(grasp, hold_force=hold)
+        if reason is None and candidate.executable(pc.min_coverage,
+                                                   max_hold_force=pc.grip_force / pc.hold_safety):
+            unseen_depth, unseen_links = self._unseen(scene, T, q)
+            reason, path_unseen = self._path(scene, T, q, qo, a, seg)
+        placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
+                              unseen_links, path_unseen, clearance)
+        return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
+
+    def _held(self, T: Array, q: Array) -> tuple[int, NDArray[np.bool_], bool]:
+        """The segment the fingers' patches touch (majority of the points within 2 mm),
+        per finger whether those points were seen, and whether the fingers touch two."""
+        fingers = self.gripper.finger_points(q)
+        seen_f = np.zeros(len(fingers), dtype=np.bool_)
+        segs = []
+        for i, (fp, _) in enumerate(fingers):
+            d, j = self.tree.query(fp @ T[:3, :3].T + T[:3, 3], k=1)
+            d = np.asarray(d).ravel()
+            j = np.asarray(j).ravel().astype(np.int64)
+            near = j[d < 0.002]
+            if len(near):
+                lab = self.labels[near]
+                if (lab >= 0).any():
+                    segs.append(int(np.bincount(lab[lab >= 0]).argmax()))
+                seen_f[i] = bool(self.observed[near].mean() >= 0.5)
+        if not segs:
+            return -1, seen_f, False
+        return max(set(segs), key=segs.count), seen_f, len(set(segs)) > 1
+
+    def _hidden_depth(self, pts: Array) -> Array:
+        """Per point above the table: how far behind every seen surface it lies (0 where
+        some camera saw it free, within the tolerance)."""
+        assert self.seen is not None
+        ex = np.minimum(self.seen.excess(pts), 1.0)
+        hid = ex > self.config.unseen_tolerance
+        if self.table is not None:
+            hid &= height(self.table, pts) > 0
+        return np.where(hid, ex, 0.0)
+
+    def _unseen(self, scene: Scene, T: Array, q: Array) -> tuple[float, tuple[str, ...]]:
+        if self.seen is None:
+            return 0.0, ()
+        rows = scene.collider.guard_rows
+        pts, owner = self._link_points(scene, T, q, rows)
+        depth = self._hidden_depth(pts)
+        hid = depth > 0
+        if not hid.any():
+            return 0.0, ()
+        names = self.geometry.names
+        return float(depth.max()), tuple(sorted({names[int(o)] for o in owner[hid]}))
+
+    def _path(self, scene: Scene, T: Array, q: Array, qo: Array, a: Array, seg: int
+              ) -> tuple[str | None, float]:
+        """The open hand from the grasp back to the pre-grasp (every ``path_step``), then
+        the closing fingers at the grasp: ``(failure or None, deepest unseen point)``."""
+        cfg = self.config
+        tol = scene.collider.tolerance
+        steps = max(1, int(np.ceil(cfg.pregrasp_distance / cfg.path_step)))
+        rows = scene.collider.guard_rows
+        along = []
+        for s in np.linspace(0.0, 1.0, steps + 1):
+            P = T.copy()
+            P[:3, 3] -= s * cfg.pregrasp_distance * a
+            if self.table is not None and self._table_gap(P, qo) < cfg.table_clearance:
+                return "the approach path goes through the table", 0.0
+            per_link, _ = scene.collider.object_in_links(P, qo)
+            if per_link.min() < -tol:
+                return ("the pre-grasp collides" if s == 1.0 else
+                        "the approach path collides"), 0.0
+            if self.seen is not None:
+                along.append(self._link_points(scene, P, qo, rows)[0])
+        unseen = float(self._hidden_depth(np.concatenate(along)).max()) if along else 0.0
+        others = self.points[self.labels != seg]
+        if len(others):
+            for s in (0.25, 0.5, 0.75):
+                per_link, _ = scene.collider.object_in_links(T, q + s * (qo - q), points=others)
+                if per_link.min() < -tol:
+                    return "the closing fingers hit a neighbour", unseen
+        return None, unseen
 
 
 def _rank(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
@@ -441,13 +517,32 @@ def _rank(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     return ranked
 
 
-def _views_points(views: Sequence[View]) -> list[Array]:
-    return [np.asarray(v.points, dtype=np.float64) for v in views]
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """What the views show: the support plane, the parts above it and what was seen.
+
+    ``points``/``normals`` are the parts' seen points followed by their completed hidden
+    sides; ``labels`` gives each its segment, ``observed`` whether it was seen;
+    ``segments`` per part its counts, mass (kg), centre of mass and centroid.
+    """
+
+    table: Array | None
+    points: Array
+    normals: Array
+    labels: NDArray[np.int64]
+    observed: NDArray[np.bool_]
+    segments: list[dict[str, Any]]
+    seen: SeenSpace
+    viewpoints: list[Array]
+
+    @property
+    def masses(self) -> list[tuple[float, Array]]:
+        return [(float(s["mass_kg"]), np.asarray(s["com"])) for s in self.segments]
 
 
-def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None = None
-              ) -> CellPlan:
-    """Plan grasps on the unsegmented cloud of ``views`` (see the module docstring).
+def observe(views: Sequence[View], config: CellConfig | None = None) -> Observation:
+    """Fuse and clean the views, find the table and the parts above it, complete their
+    hidden sides and weigh them (see the module docstring).
 
     Raises
     ------
@@ -461,13 +556,11 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
     cfg.validate()
     if not views:
         raise ObjectFormatError("no view given.", field="views", fix="give one or more clouds.")
-    t0 = time.perf_counter()
     pc = cfg.plan
     prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop)
     eyes = [np.asarray(v.viewpoint, dtype=np.float64) for v in views]
-    up = np.mean(eyes, axis=0)
     pts, nrm = prep.points, prep.normals
-    table = _table(cfg, pts, up, views)
+    table = _table(cfg, pts, np.mean(eyes, axis=0), views)
     keep = np.ones(len(pts), dtype=np.bool_)
     if table is not None:
         keep = height(table, pts) > cfg.table_band
@@ -482,8 +575,9 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
         raise ObjectFormatError("no part found above the table (every group of points is "
                                 f"smaller than {cfg.min_segment_points}).", path=_paths(views),
                                 field="points", fix="check the crop, or lower min_segment_points")
+    tree = KDTree(obj_pts)
     for i, e in enumerate(eyes):
-        d, _ = KDTree(obj_pts).query(e[None, :], k=1)
+        d, _ = tree.query(e[None, :], k=1)
         if float(np.asarray(d).ravel()[0]) < 0.02:
             raise ObjectFormatError(f"viewpoint {e.tolist()} lies inside the scene (2 cm from "
                                     "a part's points).", path=_path(views[i]),
@@ -494,15 +588,13 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
             raise ObjectFormatError("this view sees no part above the table.",
                                     path=_path(views[i]), field="points",
                                     fix="check its camera pose, or leave the view out.")
-    seen = SeenSpace([ViewDepth(p, e) for p, e in zip(_views_points(views), eyes, strict=True)])
-    t_scene = time.perf_counter()
+    seen = SeenSpace([ViewDepth(v.points, e) for v, e in zip(views, eyes, strict=True)])
     lab = segs.labels
     good = lab >= 0
     obj_pts, obj_nrm, lab = obj_pts[good], obj_nrm[good], lab[good]
     comp_p, comp_n, comp_l = [obj_pts], [obj_nrm], [lab]
     observed = [np.ones(len(obj_pts), dtype=np.bool_)]
     seg_info: list[dict[str, Any]] = []
-    masses: list[tuple[float, Array]] = []
     for s in range(segs.count):
         sp, sn = obj_pts[lab == s], obj_nrm[lab == s]
         cp, cn, contra = (np.zeros((0, 3)), np.zeros((0, 3)), 1.0)
@@ -514,30 +606,42 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
         comp_l.append(np.full(len(cp), s, dtype=np.int64))
         observed.append(np.zeros(len(cp), dtype=np.bool_))
         m, com = _segment_mass(np.concatenate([sp, cp]), table, pc)
-        masses.append((m, com))
         seg_info.append({"points": int(len(sp)), "completed_points": int(len(cp)),
                          "mirror_contradiction": float(contra), "mass_kg": m,
                          "com": com, "centroid": sp.mean(axis=0)})
-    all_p = np.ascontiguousarray(np.concatenate(comp_p))
-    all_n = np.ascontiguousarray(np.concatenate(comp_n))
-    all_l = np.concatenate(comp_l)
-    all_obs = np.concatenate(observed)
-    data = ObjectData(None, 1.0, all_p, all_n, None)
-    prepared = PreparedObject(data, all_p, all_n, pc.spacing)
-    approach = _approach(cfg, table)
+    if pc.object_mass is None:
+        log.warning("part masses estimated from the seen points at %g kg/m^3 (the hull of "
+                    "each part down to the table: %s g); pass --mass if it is known",
+                    pc.density, ", ".join(f"{s['mass_kg'] * 1e3:.1f}" for s in seg_info))
+    return Observation(table, np.ascontiguousarray(np.concatenate(comp_p)),
+                       np.ascontiguousarray(np.concatenate(comp_n)), np.concatenate(comp_l),
+                       np.concatenate(observed), seg_info, seen, eyes)
+
+
+def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None = None
+              ) -> CellPlan:
+    """Plan grasps on the unsegmented cloud of ``views`` (see the module docstring and
+    :func:`observe`, whose errors it raises)."""
+    cfg = config or CellConfig()
+    t0 = time.perf_counter()
+    obs = observe(views, cfg)
+    pc = cfg.plan
+    data = ObjectData(None, 1.0, obs.points, obs.normals, None)
+    prepared = PreparedObject(data, obs.points, obs.normals, pc.spacing)
+    approach = _approach(cfg, obs.table)
+    masses = obs.masses
     big = int(np.argmax([m for m, _ in masses]))
-    cons = CellConstraints(gripper, cfg, table=table, approach=approach, seen=seen,
-                           points=all_p, labels=all_l, observed=all_obs, masses=masses)
+    cons = CellConstraints(gripper, cfg, table=obs.table, approach=approach, seen=obs.seen,
+                           points=obs.points, labels=obs.labels, observed=obs.observed,
+                           masses=masses)
     planner = Planner(gripper, pc, constraints=cons)
     scene = planner.scene(prepared, mass=masses[big][0], com=masses[big][1],
-                          clusters=max(pc.clusters, 2 * segs.count), t0=t_scene)
+                          clusters=max(pc.clusters, 2 * len(obs.segments)), t0=t0)
     t_prep = time.perf_counter() - t0
     result = planner.plan(scene)
-    ranked = _rank(result, cfg)
-    result = replace(result, grasps=ranked,
-                     timing={"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]})
-    return CellPlan(result, table, seg_info, eyes, approach, cfg,
-                    {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]})
+    timing = {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]}
+    result = replace(result, grasps=_rank(result, cfg), timing=timing)
+    return CellPlan(result, obs.table, obs.segments, obs.viewpoints, approach, cfg, timing)
 
 
 def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,

@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .cell_cli import accept_negative_numbers, cell_options, run_cell_plan, wants_cell
 from .errors import InputError, IsfgraspError
 
 if TYPE_CHECKING:
@@ -129,17 +130,19 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
-    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud)")
-    p.add_argument("object", type=Path, help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud")
+    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud), or of "
+                                    "parts on a table seen by cameras")
+    p.add_argument("object", type=Path, nargs="+",
+                   help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud; several clouds "
+                        "are views of one scene")
     p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--scale", type=float, help="factor from file units to metres")
     g.add_argument("--units", choices=["m", "cm", "mm"], help="units of the file")
-    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="camera position (file frame, metres) to orient cloud normals")
     p.add_argument("-o", "--output", type=Path, default=Path("grasps.json"))
     p.add_argument("--image", type=Path, help="also write a PNG of the best grasps")
     plan_options(p)
+    cell_options(p)
 
     d = sub.add_parser("demo", help="plan on the built-in object with a built-in gripper")
     d.add_argument("--gripper", default=DEMO_GRIPPER, help=f"default {DEMO_GRIPPER}")
@@ -164,6 +167,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+    for parser in (ap, *sub.choices.values()):
+        accept_negative_numbers(parser)
     return ap
 
 
@@ -194,10 +199,12 @@ def main(argv: list[str] | None = None) -> int:
                              output=args.output, image=args.image,
                              include_colliding=args.include_colliding, viewpoint=None,
                              top=args.top, overrides=_overrides(args))
-        return _run_plan(args.object, args.gripper, scale=args.scale, units=args.units,
+        if wants_cell(args):
+            return run_cell_plan(args, _overrides(args))
+        return _run_plan(args.object[0], args.gripper, scale=args.scale, units=args.units,
                          samples=args.samples, clusters=args.clusters, seed=args.seed,
                          output=args.output, image=args.image,
-                         include_colliding=args.include_colliding, viewpoint=args.viewpoint,
+                         include_colliding=args.include_colliding, viewpoint=None,
                          top=args.top, overrides=_overrides(args))
     except IsfgraspError as e:
         print(f"isfgrasp: error: {e}", file=sys.stderr)

@@ -71,7 +71,7 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) ->
         "penetration_mm": float(grasp.depth * 1e3),
         "isf_iterations": int(grasp.fit.iterations),
         "hold_force_n": float(grasp.hold_force) if np.isfinite(grasp.hold_force) else None,
-    }
+    } | ({} if grasp.placement is None else grasp.placement.to_json(gripper))
 
 
 def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | None,

@@ -160,7 +160,7 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
                       ) -> tuple[Array, Array, float]:
     """The hidden side of one part: ``(points, normals, contradiction)`` of its seen points
     reflected about the best vertical plane, keeping only reflections that land where the
-    cameras did not see (and not within ``1.5 spacing`` of a seen point); ``contradiction``
+    cameras did not see (and not within ``2.5 spacing`` of a seen point); ``contradiction``
     is the share of reflected points the best plane puts in seen free space.
 
     The search: for ``angles`` directions ``u`` in the table plane and offsets ``c`` every
@@ -210,7 +210,7 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     if keep.any():
         d, _ = KDTree(pts).query(refl[keep], k=1)
         idx = np.flatnonzero(keep)
-        keep[idx[np.asarray(d).ravel() < 1.5 * spacing]] = False
+        keep[idx[np.asarray(d).ravel() < 2.5 * spacing]] = False
     return (np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep]),
             float(best[0]))
 

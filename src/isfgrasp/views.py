@@ -11,7 +11,9 @@ argument or the PCD ``VIEWPOINT`` header) or in the camera frame (with the camer
 1. crop to a box (optional) and thin with :func:`isfgrasp.objects.voxel_downsample`;
 2. statistical outlier removal: a point whose mean distance to its ``outlier_k`` nearest
    neighbours exceeds the mean of that figure over the cloud by ``outlier_std`` standard
-   deviations is dropped (PCL's filter of the same name);
+   deviations (PCL's filter of the same name) and that has fewer than ``outlier_k / 4``
+   neighbours within three voxels is dropped (the second condition keeps the edges and
+   thin walls of parts, which a cloud dominated by the table would otherwise flag);
 3. the PCA plane of each point's ``k_normals`` nearest inlier neighbours (neighbours beyond
    twice the distance of the ``k/4``-th are left out, so a neighbourhood at a depth jump
    keeps to its own side) gives the normal; with ``smooth`` the point is projected onto
@@ -369,9 +371,15 @@ def preprocess_views(
     idx, dist = neighbours(points, radius, k)
     ok = np.ones(len(points), dtype=bool)
     if outlier_k > 0:
+        # statistical test on the mean distance to the outlier_k nearest, relative to the
+        # points of the same surface kind: a point is an outlier when its mean distance
+        # exceeds the cloud's by outlier_std deviations AND it has fewer than a quarter of
+        # outlier_k neighbours within the radius (edges and thin parts of a surface have
+        # fewer neighbours than the table, but not that few)
         ko = int(outlier_k)
         mean_d = np.minimum(dist[:, 1:ko + 1], radius).mean(axis=1)
-        ok = mean_d <= mean_d.mean() + outlier_std * mean_d.std()
+        count = np.isfinite(dist[:, 1:ko + 1]).sum(axis=1)
+        ok = (mean_d <= mean_d.mean() + outlier_std * mean_d.std()) | (count >= max(3, ko // 4))
     kn = min(int(k_normals) + 1, k)
     normals, centre, _ = local_planes(points, idx[:, :kn], dist[:, :kn], ok, _CUT_FACTOR)
     sel = np.flatnonzero(ok)

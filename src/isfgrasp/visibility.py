@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
@@ -85,19 +86,30 @@ class ViewDepth:
     def excess(self, points: ArrayLike) -> Array:
         """Per point: its range minus the range seen along its pixel (see the module
         docstring); ``+inf`` where unknown."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        d = p - self.viewpoint
-        loc = d @ self.axes.T
-        out = np.full(len(p), np.inf)
-        front = loc[:, 2] > 1e-9
-        uv = loc[front, :2] / loc[front, 2:3]
-        ij = np.floor((uv - self.lo) / self.pitch).astype(np.int64)
-        inside = ((ij[:, 0] >= 0) & (ij[:, 0] < self.shape[0]) & (ij[:, 1] >= 0)
-                  & (ij[:, 1] < self.shape[1]))
-        idx = np.flatnonzero(front)[inside]
-        seen = self.range[ij[inside, 0], ij[inside, 1]]
-        out[idx] = np.linalg.norm(d[idx], axis=1) - seen
+        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        out = np.empty(len(p))
+        _excess(p, self.viewpoint, self.axes, self.lo, self.pitch, self.range, out)
         return out
+
+
+@numba.njit(cache=True)
+def _excess(p, c, axes, lo, pitch, img, out):  # type: ignore[no-untyped-def]
+    h, w = img.shape
+    for i in range(len(p)):
+        dx, dy, dz = p[i, 0] - c[0], p[i, 1] - c[1], p[i, 2] - c[2]
+        lz = axes[2, 0] * dx + axes[2, 1] * dy + axes[2, 2] * dz
+        out[i] = np.inf
+        if lz <= 1e-9:
+            continue
+        u = (axes[0, 0] * dx + axes[0, 1] * dy + axes[0, 2] * dz) / lz
+        v = (axes[1, 0] * dx + axes[1, 1] * dy + axes[1, 2] * dz) / lz
+        a = int(np.floor((u - lo[0]) / pitch))
+        b = int(np.floor((v - lo[1]) / pitch))
+        if a < 0 or a >= h or b < 0 or b >= w:
+            continue
+        seen = img[a, b]
+        if np.isfinite(seen):
+            out[i] = np.sqrt(dx * dx + dy * dy + dz * dz) - seen
 
 
 class SeenSpace:

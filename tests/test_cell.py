@@ -1,0 +1,230 @@
+"""The robot cell against independent truth: rendered depth views of boxes on a table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from isfgrasp.builtin import builtin_gripper_path
+from isfgrasp.camera import orbit_camera, render_depth, write_view
+from isfgrasp.cell import CellConfig, CellConstraints, observe, open_joints, plan_cell
+from isfgrasp.cli import main
+from isfgrasp.errors import ObjectFormatError
+from isfgrasp.gripper import load_gripper
+from isfgrasp.objects import ObjectData, PreparedObject
+from isfgrasp.planner import PlanConfig, Planner
+from isfgrasp.tabletop import fit_plane, height
+from isfgrasp.views import preprocess_views, view_from_depth
+from isfgrasp.visibility import SeenSpace, ViewDepth
+
+TABLE = np.array([0.0, 0.0, 1.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return load_gripper(builtin_gripper_path("groove-r10"))
+
+
+def box(extents, centre_xy=(0.0, 0.0)) -> trimesh.Trimesh:
+    """A box resting on the table z = 0."""
+    m = trimesh.creation.box(extents)
+    m.apply_translation([centre_xy[0], centre_xy[1], extents[2] / 2])
+    return m
+
+
+def table_mesh(transform: np.ndarray | None = None) -> trimesh.Trimesh:
+    t = trimesh.creation.box([0.5, 0.5, 0.02])
+    t.apply_translation([0, 0, -0.01])
+    if transform is not None:
+        t.apply_transform(transform)
+    return t
+
+
+def view(meshes, azimuth: float, *, noise: float = 0.0005, seed: int = 0, size=(320, 240)):
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, azimuth, width=size[0], height=size[1])
+    return view_from_depth(render_depth(meshes, cam, noise_std=noise, seed=seed))
+
+
+def top_down(rotation_closing_y: bool, centre: np.ndarray, gripper, q: np.ndarray,
+             tilt_deg: float = 0.0) -> np.ndarray:
+    """Base pose with the approach (base +z) pointing down, tilted about world y, and the
+    closing axis (base x) along world y or x, the contact centre at ``centre``."""
+    R0 = (np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]]) if rotation_closing_y
+          else np.diag([1.0, -1.0, -1.0]))
+    t = np.radians(tilt_deg)
+    Ry = np.array([[np.cos(t), 0, np.sin(t)], [0, 1, 0], [-np.sin(t), 0, np.cos(t)]])
+    T = np.eye(4)
+    T[:3, :3] = Ry @ R0
+    T[:3, 3] = centre - T[:3, :3] @ gripper.contact_center(q)
+    return T
+
+
+def test_table_plane_found_within_half_mm_and_half_degree() -> None:
+    tilt = trimesh.transformations.rotation_matrix(np.radians(10), [1, 0, 0])
+    part = box([0.04, 0.03, 0.02])
+    part.apply_transform(tilt)
+    v = view([table_mesh(tilt), part], 30.0, size=(640, 480))
+    prep = preprocess_views([v])
+    plane, inliers = fit_plane(prep.points, up_towards=v.viewpoint)
+    true_n = tilt[:3, :3] @ [0.0, 0.0, 1.0]
+    angle = np.degrees(np.arccos(np.clip(plane[:3] @ true_n, -1, 1)))
+    assert angle < 0.5
+    assert abs(plane[3]) < 0.0005  # the true plane passes through the origin
+    # the part's points are not the table's
+    on_part = height(np.append(true_n, 0.0), prep.points) > 0.004
+    assert not np.any(inliers & on_part)
+
+
+def test_no_plane_is_a_clear_error() -> None:
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(3000, 3))
+    sphere = 0.05 * d / np.linalg.norm(d, axis=1, keepdims=True)
+    with pytest.raises(ObjectFormatError, match="no plane found"):
+        fit_plane(sphere, band=0.0015)
+
+
+def test_finger_in_the_shadow_of_a_box_is_unseen(gripper) -> None:
+    part = box([0.02, 0.016, 0.024])
+    v = view([table_mesh(), part], 0.0)  # camera on the +x side
+    seen = SeenSpace([ViewDepth(v.points, v.viewpoint)])
+    # independent truth: just behind the box is in its shadow, in front and above are not
+    assert seen.hidden(np.array([[-0.013, 0.0, 0.01]]), tolerance=0.002)[0]
+    assert seen.free(np.array([[0.02, 0.0, 0.01], [0.0, 0.0, 0.04]]), tolerance=0.002).all()
+    q = gripper.upper.copy()
+    cons = _constraints(gripper, [part], seen=seen)
+    scene = _scene(gripper, [part])
+    across_view = top_down(False, np.array([0.0, 0.0, 0.014]), gripper, q)
+    depth, links = cons._unseen(scene, across_view, q)
+    assert "finger_right" in links and depth > 0.002  # finger_right lies at -x, behind
+    beside = top_down(True, np.array([0.0, 0.0, 0.014]), gripper, q)
+    assert cons._unseen(scene, beside, q) == (0.0, ())
+
+
+def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
+    part = box([0.02, 0.016, 0.024])
+    v = view([table_mesh(), part], 0.0)
+    cfg = CellConfig(plan=PlanConfig(samples=30, seed=1), unseen="reject")
+    plan = plan_cell(gripper, [v], cfg)
+    allow = plan_cell(gripper, [v], CellConfig(plan=PlanConfig(samples=30, seed=1)))
+    assert all(not g.placement.in_unseen for g in plan.grasps)
+    # the grasps dropped are exactly those the default ranks after, as entering unseen space
+    assert len(plan.grasps) == sum(not g.placement.in_unseen for g in allow.grasps)
+    for g in allow.grasps:
+        p = g.placement
+        assert p.ok and p.table_clearance >= cfg.table_clearance
+        assert np.allclose(p.pregrasp[:3, 3], g.gripper2object[:3, 3] - 0.05 * p.approach)
+        assert p.approach @ np.array([0, 0, -1.0]) >= np.cos(np.radians(45)) - 1e-6
+
+
+def test_pregrasp_through_a_neighbour_is_rejected(gripper) -> None:
+    target = box([0.02, 0.016, 0.024])
+    neighbour = box([0.02, 0.04, 0.06], centre_xy=(0.045, 0.0))
+    cons = _constraints(gripper, [target, neighbour])
+    scene = _scene(gripper, [target, neighbour])
+    q = np.array([0.013])
+    qo = open_joints(gripper, q, 0.01)
+    centre = np.array([0.0, 0.0, 0.02])
+    tilted = top_down(True, centre, gripper, q, tilt_deg=40.0)
+    a = tilted[:3, :3] @ [0.0, 0.0, 1.0]
+    reason, _ = cons._path(scene, tilted, q, qo, a, seg=0)
+    assert reason in ("the approach path collides", "the pre-grasp collides")
+    straight = top_down(True, centre, gripper, q)
+    reason, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0], seg=0)
+    assert reason is None
+
+
+def test_open_joints_widen_by_the_margin(gripper) -> None:
+    q = np.array([0.009])
+    qo = open_joints(gripper, q, 0.01)
+    assert gripper.width(qo) - gripper.width(q) == pytest.approx(0.01, abs=2e-4)
+    assert np.allclose(open_joints(gripper, np.array([0.014]), 0.01), gripper.upper)
+
+
+@pytest.mark.parametrize("views", [1, 2])
+def test_mass_of_a_segmented_box_within_ten_percent(views: int) -> None:
+    part = box([0.04, 0.03, 0.02], centre_xy=(0.01, -0.005))
+    clutter = box([0.02, 0.02, 0.02], centre_xy=(-0.06, 0.04))
+    vs = [view([table_mesh(), part, clutter], 30.0 + 180.0 * k, seed=k) for k in range(views)]
+    obs = observe(vs, CellConfig())
+    assert len(obs.segments) == 2
+    seg = min(obs.segments, key=lambda s: np.linalg.norm(s["centroid"][:2] - [0.01, -0.005]))
+    assert seg["mass_kg"] == pytest.approx(1000 * 0.04 * 0.03 * 0.02, rel=0.10)
+    assert np.linalg.norm(np.asarray(seg["com"]) - [0.01, -0.005, 0.01]) < 0.003
+    assert obs.table is not None and abs(obs.table[3]) < 0.0005
+
+
+def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> None:
+    part = box([0.02, 0.016, 0.024])
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 90.0, width=320, height=240)
+    img = render_depth([table_mesh(), part], cam, noise_std=0.0005)
+    pcd = write_view(tmp_path / "view.pcd", img)
+    out = tmp_path / "g.json"
+    # azimuth 90: the camera's x is about -1e-17; written in exponent notation it must be
+    # read as a number, not as an option
+    vp = [f"{x:.6e}" for x in cam.position]
+    vp[0] = f"{-abs(cam.position[0]) - 1e-9:.3e}"
+    assert vp[0].startswith("-") and "e-" in vp[0]
+    code = main(["plan", str(pcd), "--gripper", "groove-r10", "--viewpoint", *vp,
+                 "--table", "auto", "--samples", "10", "-o", str(out)])
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "isfgrasp.grasps/1"
+    assert np.allclose(doc["scene"]["table"], TABLE, atol=1e-3)
+    assert len(doc["scene"]["segments"]) == 1
+    for g in doc["grasps"]:
+        assert np.asarray(g["pregrasp_pose"]).shape == (4, 4)
+        assert set(g["contact_seen"]) == {"finger_left", "finger_right"}
+
+
+def test_cli_bad_clouds_exit_2_with_one_line(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 0.0, width=160, height=120)
+    only_table = write_view(tmp_path / "table.pcd", render_depth([table_mesh()], cam))
+    out = tmp_path / "g.json"
+    out.write_text("keep me")
+    code = main(["plan", str(only_table), "--gripper", "groove-r10", "--table", "auto",
+                 "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "shows no part" in err and len(err.splitlines()) == 1
+    assert out.read_text() == "keep me"
+    nan = tmp_path / "nan.pcd"
+    nan.write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\n"
+                   "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\nnan nan nan\n"
+                   "nan nan nan\n")
+    code = main(["plan", str(nan), "--gripper", "groove-r10", "--table", "auto", "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and str(nan) in err and len(err.splitlines()) == 1
+    assert out.read_text() == "keep me"
+
+
+# -- helpers: a cell scene straight from mesh samples (every point seen)
+
+
+def _samples(meshes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pts, nrm, lab = [], [], []
+    for i, m in enumerate(meshes):
+        p, f = trimesh.sample.sample_surface_even(m, 4000, radius=0.0008, seed=i)
+        keep = p[:, 2] > 0.0005
+        pts.append(p[keep])
+        nrm.append(m.face_normals[f][keep])
+        lab.append(np.full(keep.sum(), i))
+    return np.concatenate(pts), np.concatenate(nrm), np.concatenate(lab)
+
+
+def _scene(gripper, meshes):
+    pts, nrm, _ = _samples(meshes)
+    data = ObjectData(None, 1.0, pts, nrm, None)
+    return Planner(gripper, PlanConfig()).scene(PreparedObject(data, pts, nrm, 0.0015),
+                                                mass=0.01, com=pts.mean(axis=0))
+
+
+def _constraints(gripper, meshes, seen=None):
+    pts, _, lab = _samples(meshes)
+    return CellConstraints(gripper, CellConfig(), table=TABLE, approach=np.array([0, 0, -1.0]),
+                           seen=seen, points=pts, labels=lab,
+                           observed=np.ones(len(pts), dtype=bool),
+                           masses=[(0.01, pts.mean(axis=0))] * len(meshes))
