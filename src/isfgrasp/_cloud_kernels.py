@@ -5,6 +5,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ._fitting_kernels import solve_spd
+
 
 @numba.njit(cache=True)
 def smallest_eigenvector(a00, a01, a02, a11, a12, a22):  # type: ignore[no-untyped-def]
@@ -58,20 +60,27 @@ def smallest_eigenvector(a00, a01, a02, a11, a12, a22):  # type: ignore[no-untyp
 
 
 @numba.njit(cache=True)
-def local_planes(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def]
-    """PCA plane of every point's neighbourhood.
+def local_surfaces(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def]
+    """PCA plane and quadric height of every point's neighbourhood.
 
     ``idx``/``dist`` (m, k) are the k nearest neighbours (the point itself first, ``-1``
-    for none); a neighbour counts when ``ok`` and within ``cut_factor`` times the distance of the
-    point's ``k // 4``-th neighbour (so a neighbourhood straddling a depth jump keeps its
-    own side). Returns the unit normal (m, 3), the neighbourhood centroid (m, 3) and the
-    number of neighbours used (m,).
+    for none); a neighbour counts when ``ok`` and within ``cut_factor`` times the distance
+    of the point's ``k // 4``-th neighbour (so a neighbourhood straddling a depth jump
+    keeps its own side). The normal ``n`` is the PCA plane's; in the frame ``(t1, t2, n)``
+    at the point, ``w = a + b u + c v + d u^2 + e uv + f v^2`` is fitted to the neighbours
+    by least squares (a second-order moving least squares; with fewer than 10 neighbours
+    the PCA plane through their centroid instead), and ``a`` is the point's height above
+    that surface. Returns the unit normals (m, 3), the heights ``a`` (m,) (the smoothed
+    point is ``p + a n``) and the number of neighbours used (m,).
     """
     m, k = idx.shape
     normal = np.empty((m, 3))
-    centre = np.empty((m, 3))
+    height = np.zeros(m)
     count = np.zeros(m, dtype=np.int64)
     q = max(1, k // 4)
+    H = np.empty((6, 6))
+    g = np.empty(6)
+    row = np.empty(6)
     for i in range(m):
         cut = cut_factor * dist[i, q]
         sx = sy = sz = 0.0
@@ -83,9 +92,9 @@ def local_planes(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def]
                 sy += p[j, 1]
                 sz += p[j, 2]
                 c += 1
+        count[i] = c
         if c == 0:
             normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 1.0
-            centre[i, 0], centre[i, 1], centre[i, 2] = p[i, 0], p[i, 1], p[i, 2]
             continue
         mx, my, mz = sx / c, sy / c, sz / c
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
@@ -101,33 +110,89 @@ def local_planes(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def]
                 a22 += dz * dz
         nx, ny, nz = smallest_eigenvector(a00, a01, a02, a11, a12, a22)
         normal[i, 0], normal[i, 1], normal[i, 2] = nx, ny, nz
-        centre[i, 0], centre[i, 1], centre[i, 2] = mx, my, mz
-        count[i] = c
-    return normal, centre, count
+        plane = (mx - p[i, 0]) * nx + (my - p[i, 1]) * ny + (mz - p[i, 2]) * nz
+        if c < 10:
+            height[i] = plane
+            continue
+        # tangent frame
+        if abs(nx) < 0.9:
+            tx, ty, tz = 0.0, nz, -ny
+        else:
+            tx, ty, tz = -nz, 0.0, nx
+        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+        tx, ty, tz = tx / tn, ty / tn, tz / tn
+        sx2, sy2, sz2 = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+        scale = 1.0 / max(dist[i, c - 1] if dist[i, c - 1] < np.inf else cut, 1e-12)
+        H[:, :] = 0.0
+        g[:] = 0.0
+        for a in range(k):
+            j = idx[i, a]
+            if j >= 0 and dist[i, a] <= cut and ok[j]:
+                dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
+                u = (dx * tx + dy * ty + dz * tz) * scale
+                v = (dx * sx2 + dy * sy2 + dz * sz2) * scale
+                w = dx * nx + dy * ny + dz * nz
+                row[0], row[1], row[2] = 1.0, u, v
+                row[3], row[4], row[5] = u * u, u * v, v * v
+                for r in range(6):
+                    g[r] += row[r] * w
+                    for s in range(r + 1):
+                        H[r, s] += row[r] * row[s]
+        for r in range(6):
+            for s in range(r + 1, 6):
+                H[r, s] = H[s, r]
+        sol = solve_spd(H, g)
+        height[i] = sol[0] if abs(sol[0]) <= 2.0 * abs(plane) + cut else plane
+    return normal, height, count
 
 
 @numba.njit(cache=True)
-def grid_knn(p, order, cell_keys, cell_start, cell_xyz, dims, radius, k):  # type: ignore[no-untyped-def]
-    """The ``k`` nearest neighbours within ``radius`` of every point (itself included).
+def _find(sorted_keys, key):  # type: ignore[no-untyped-def]
+    """Index of ``key`` in the increasing ``sorted_keys``, or -1 (binary search)."""
+    lo, hi = 0, sorted_keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if sorted_keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < sorted_keys.shape[0] and sorted_keys[lo] == key:
+        return lo
+    return -1
+
+
+@numba.njit(cache=True)
+def grid_knn(p, order, cell_keys, cell_start, cell_xyz, dims, radius, k, need, idx, dist):  # type: ignore[no-untyped-def]
+    """The ``k`` nearest neighbours within ``radius`` of the points where ``need``
+    (itself included), written into rows of ``idx`` (m, k) and ``dist`` (m, k).
 
     The points are binned in cubic cells of edge ``radius``: ``order`` sorts the points by
     cell, cell ``c`` (increasing ``cell_keys[c]``, integer coordinates ``cell_xyz[c]`` in a
     grid of ``dims``) holds ``order[cell_start[c]:cell_start[c + 1]]``, so the neighbours
-    of a point are among the 27 cells around its own. Returns ``idx`` (m, k) int64 (``-1``
-    where fewer than ``k`` points lie within ``radius``) and ``dist`` (m, k), increasing
-    (``inf`` where missing).
+    of a point are among the 27 cells around its own; those candidates are copied once per
+    cell into a contiguous buffer. A row gets the neighbours in increasing distance, then
+    ``-1`` / ``inf`` where fewer than ``k`` points lie within ``radius``.
     """
     m = p.shape[0]
-    idx = np.full((m, k), -1, dtype=np.int64)
-    dist = np.full((m, k), np.inf)
     ncell = cell_keys.shape[0]
     r2 = radius * radius
-    lo = np.empty(27, dtype=np.int64)
-    hi = np.empty(27, dtype=np.int64)
+    bx = np.empty(m)
+    by = np.empty(m)
+    bz = np.empty(m)
+    bj = np.empty(m, dtype=np.int64)
+    dd = np.empty(m + 1)
+    di = np.empty(m + 1, dtype=np.int64)
     bd = np.empty(k)
     bi = np.empty(k, dtype=np.int64)
     for c in range(ncell):
-        nr = 0
+        wanted = False
+        for a in range(cell_start[c], cell_start[c + 1]):
+            if need[order[a]]:
+                wanted = True
+                break
+        if not wanted:
+            continue
+        nb = 0
         for dx in range(-1, 2):
             x = cell_xyz[c, 0] + dx
             if x < 0 or x >= dims[0]:
@@ -141,32 +206,47 @@ def grid_knn(p, order, cell_keys, cell_start, cell_xyz, dims, radius, k):  # typ
                     if z < 0 or z >= dims[2]:
                         continue
                     key = (x * dims[1] + y) * dims[2] + z
-                    s = np.searchsorted(cell_keys, key)
-                    if s < ncell and cell_keys[s] == key:
-                        lo[nr] = cell_start[s]
-                        hi[nr] = cell_start[s + 1]
-                        nr += 1
+                    s = _find(cell_keys, key)
+                    if s >= 0:
+                        for b in range(cell_start[s], cell_start[s + 1]):
+                            j = order[b]
+                            bx[nb] = p[j, 0]
+                            by[nb] = p[j, 1]
+                            bz[nb] = p[j, 2]
+                            bj[nb] = j
+                            nb += 1
         for a in range(cell_start[c], cell_start[c + 1]):
             i = order[a]
+            if not need[i]:
+                continue
             px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+            nin = 0
+            for b in range(nb):  # distances, keeping those within the radius (branch-free)
+                ex, ey, ez = bx[b] - px, by[b] - py, bz[b] - pz
+                d2 = ex * ex + ey * ey + ez * ez
+                dd[nin] = d2
+                di[nin] = b
+                nin += d2 <= r2
             found = 0
-            for g in range(nr):
-                for b in range(lo[g], hi[g]):
-                    j = order[b]
-                    ex, ey, ez = p[j, 0] - px, p[j, 1] - py, p[j, 2] - pz
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 > r2 or (found == k and d2 >= bd[k - 1]):
-                        continue
-                    pos = found if found < k else k - 1
-                    while pos > 0 and bd[pos - 1] > d2:
-                        bd[pos] = bd[pos - 1]
-                        bi[pos] = bi[pos - 1]
-                        pos -= 1
-                    bd[pos] = d2
-                    bi[pos] = j
-                    if found < k:
-                        found += 1
+            worst = r2
+            for e in range(nin):
+                d2 = dd[e]
+                if d2 > worst:
+                    continue
+                pos = found if found < k else k - 1
+                while pos > 0 and bd[pos - 1] > d2:
+                    bd[pos] = bd[pos - 1]
+                    bi[pos] = bi[pos - 1]
+                    pos -= 1
+                bd[pos] = d2
+                bi[pos] = bj[di[e]]
+                if found < k:
+                    found += 1
+                if found == k:
+                    worst = bd[k - 1]
             for t in range(found):
                 idx[i, t] = bi[t]
                 dist[i, t] = np.sqrt(bd[t])
-    return idx, dist
+            for t in range(found, k):
+                idx[i, t] = -1
+                dist[i, t] = np.inf

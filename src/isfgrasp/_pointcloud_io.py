@@ -273,8 +273,10 @@ def cloud_from_ply_raw(raw: dict[str, Any], path: Path) -> Cloud:
     if vertex is None:
         raise ObjectFormatError("the file has no 'vertex' element.", path=path,
                                 field="vertex", fix="write the points as element vertex.")
-    data = vertex["data"]
     props = list(vertex.get("properties", {}).keys())
+    if "data" not in vertex or int(vertex.get("length", 1) or 0) == 0:
+        return np.zeros((0, 3)), None
+    data = vertex["data"]
     for name in ("x", "y", "z"):
         if name not in props:
             raise ObjectFormatError(f"the vertex properties are {' '.join(props)}, without "

@@ -36,7 +36,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from . import _pointcloud_io as pio
-from ._cloud_kernels import grid_knn, local_planes
+from ._cloud_kernels import grid_knn, local_surfaces
 from .camera import PLY_COMMENT, DepthImage, check_pose, depth_to_points
 from .errors import InputError, ObjectFormatError
 from .objects import Units, _resolve_scale, voxel_downsample
@@ -370,15 +370,15 @@ def preprocess_views(
     ok = np.ones(len(points), dtype=bool)
     if outlier_k > 0:
         ko = int(outlier_k)
-        mean_d = np.minimum(dist[:, 1:ko + 1], radius).mean(axis=1)
+        mean_d = np.minimum(dist[:, 1:ko + 1], 4 * radius).mean(axis=1)
         ok = mean_d <= mean_d.mean() + outlier_std * mean_d.std()
     kn = min(int(k_normals) + 1, k)
-    normals, centre, _ = local_planes(points, idx[:, :kn], dist[:, :kn], ok, _CUT_FACTOR)
-    sel = np.flatnonzero(ok)
-    points, normals, centre, view_index = points[sel], normals[sel], centre[sel], view_index[sel]
+    normals, height, count = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
+                                            _CUT_FACTOR)
+    sel = np.flatnonzero(ok & (count >= 3))  # no plane through fewer than 3 points
+    points, normals, view_index = points[sel], normals[sel], view_index[sel]
     if smooth:
-        offset = np.einsum("ij,ij->i", points - centre, normals)
-        points = points - offset[:, None] * normals
+        points = points + height[sel, None] * normals
     if given is not None:
         normals = given[sel]
     viewpoints = np.stack([v.viewpoint for v in vlist])
@@ -389,21 +389,31 @@ def preprocess_views(
 
 
 def neighbours(points: Array, radius: float, k: int) -> tuple[NDArray[np.int64], Array]:
-    """The ``k`` nearest neighbours of every point within ``radius`` (the point itself
-    first): ``idx`` (m, k), ``-1`` where fewer lie within ``radius``, and ``dist`` (m, k),
-    ``inf`` there. A grid of cells of edge ``radius``; each point scans the 27 cells
-    around its own."""
+    """The ``k`` nearest neighbours of every point (the point itself first) within
+    ``radius``, or within 2 or 4 times ``radius`` for points that find fewer than ``k // 2``
+    there (a cloud sparser than the voxels): ``idx`` (m, k), ``-1`` where fewer lie within
+    the last radius tried, and ``dist`` (m, k), ``inf`` there. A grid of cells of edge
+    ``radius``; each point scans the 27 cells around its own."""
     p = np.ascontiguousarray(points, dtype=np.float64)
-    cell = np.floor((p - p.min(axis=0)) / radius).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    if float(np.prod(dims.astype(np.float64))) >= 2.0**62:
-        raise InputError(f"the cloud spans {np.ptp(p, axis=0).tolist()} m, too large for "
-                         f"a neighbour grid of {radius:g} m.", field="points",
-                         fix="crop the cloud to the workspace (crop=(lo, hi)).")
-    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    first = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
-    starts = np.r_[first, len(p)].astype(np.int64)
-    return grid_knn(p, order.astype(np.int64), sorted_key[first], starts, cell[order[first]],
-                    dims.astype(np.int64), float(radius), int(k))
+    idx = np.full((len(p), k), -1, dtype=np.int64)
+    dist = np.full((len(p), k), np.inf)
+    need = np.ones(len(p), dtype=bool)
+    for factor in (1.0, 2.0, 4.0):
+        r = radius * factor
+        cell = np.floor((p - p.min(axis=0)) / r).astype(np.int64)
+        dims = cell.max(axis=0) + 1
+        if float(np.prod(dims.astype(np.float64))) >= 2.0**62:
+            raise InputError(f"the cloud spans {np.ptp(p, axis=0).tolist()} m, too large "
+                             f"for a neighbour grid of {r:g} m.", field="points",
+                             fix="crop the cloud to the workspace (crop=(lo, hi)).")
+        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        order = np.argsort(key, kind="stable")
+        sorted_key = key[order]
+        first = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
+        starts = np.r_[first, len(p)].astype(np.int64)
+        grid_knn(p, order.astype(np.int64), sorted_key[first], starts, cell[order[first]],
+                 dims.astype(np.int64), float(r), int(k), need, idx, dist)
+        need = idx[:, k // 2] < 0
+        if not need.any():
+            break
+    return idx, dist
