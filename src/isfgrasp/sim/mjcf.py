@@ -55,7 +55,8 @@ from .decomposition import ConvexDecomposition, decompose
 if TYPE_CHECKING:
     from ..gripper import Gripper
 
-__all__ = ["SimModel", "build_model", "link_parents", "mass_properties"]
+__all__ = ["HandModel", "SimModel", "build_model", "link_parents", "mass_properties",
+           "hand_decompositions", "model_root", "add_hand", "hand_indices", "GEOM_CLASSES"]
 
 logger = logging.getLogger(__name__)
 
@@ -74,8 +75,8 @@ _HAND, _OBJECT, _TABLE = 1, 2, 4
 
 
 @dataclass(frozen=True, eq=False)
-class SimModel:
-    """A compiled MuJoCo model and the indices the lift test needs.
+class HandModel:
+    """A compiled MuJoCo model with the gripper in it, and the hand's indices.
 
     Attributes
     ----------
@@ -83,18 +84,10 @@ class SimModel:
     xml : str
         The MJCF it was compiled from.
     gripper : Gripper
-    object_mesh : trimesh.Trimesh
-        The object in metres, object frame.
-    object_mass : float, kg
-    object_com : (3,) float, metres, object frame
-    table_z : float or None
-        Height of the table plane (object frame, file orientation), None without table.
-    base_body, object_body, mocap : int
-        Body ids of the hand base and the object; mocap index of the target.
-    base_qpos, object_qpos : int
-        qpos addresses of the two free joints (7 values each, position then quat wxyz).
-    base_dof, object_dof : int
-        dof addresses of the two free joints (6 values each).
+    base_body, mocap : int
+        Body id of the hand base; mocap index of its target.
+    base_qpos, base_dof : int
+        qpos / dof address of the hand's free joint (7 values: position then quat wxyz).
     joint_qpos : (n,) int
         qpos address of every hinge/slide joint of the hand.
     joint_dof : (n,) int
@@ -106,9 +99,9 @@ class SimModel:
         Body id of every link.
     finger_bodies : tuple of int
         Body id of each finger's link, in ``gripper.fingers`` order.
-    hand_geom_mask, object_geom_mask : (ngeom,) bool
+    hand_geom_mask : (ngeom,) bool
     decompositions : dict of str to ConvexDecomposition
-        Per link name, and ``"object"``.
+        Per link name (and per object).
     config : SimConfig
         The settings it was built with (friction, contact, step, masses are baked in).
     """
@@ -116,17 +109,10 @@ class SimModel:
     model: Any
     xml: str
     gripper: Gripper
-    object_mesh: trimesh.Trimesh
-    object_mass: float
-    object_com: Array
-    table_z: float | None
     base_body: int
-    object_body: int
     mocap: int
     base_qpos: int
-    object_qpos: int
     base_dof: int
-    object_dof: int
     joint_qpos: IntArray
     joint_dof: IntArray
     joint_actuated: IntArray
@@ -136,7 +122,6 @@ class SimModel:
     link_body: dict[str, int]
     finger_bodies: tuple[int, ...]
     hand_geom_mask: NDArray[np.bool_]
-    object_geom_mask: NDArray[np.bool_]
     decompositions: dict[str, ConvexDecomposition]
     config: SimConfig
 
@@ -172,6 +157,35 @@ class SimModel:
             m = plain[0] if plain else int(driven[0])
             q[a] = (v[m] - self.joint_offset[m]) / self.joint_multiplier[m]
         return q
+
+
+@dataclass(frozen=True, eq=False)
+class SimModel(HandModel):
+    """A compiled MuJoCo model of a gripper and one object (see :class:`HandModel`).
+
+    Attributes
+    ----------
+    object_mesh : trimesh.Trimesh
+        The object in metres, object frame.
+    object_mass : float, kg
+    object_com : (3,) float, metres, object frame
+    table_z : float or None
+        Height of the table plane (object frame, file orientation), None without table.
+    object_body : int
+        Body id of the object.
+    object_qpos, object_dof : int
+        qpos / dof addresses of the object's free joint.
+    object_geom_mask : (ngeom,) bool
+    """
+
+    object_mesh: trimesh.Trimesh
+    object_mass: float
+    object_com: Array
+    table_z: float | None
+    object_body: int
+    object_qpos: int
+    object_dof: int
+    object_geom_mask: NDArray[np.bool_]
 
 
 def link_parents(table: KinematicTable) -> list[int]:
@@ -248,6 +262,210 @@ def _add_meshes(asset: ET.Element, body: ET.Element, prefix: str, dec: ConvexDec
                                      "class": geom_class})
 
 
+def hand_decompositions(gripper: Gripper, cfg: SimConfig, *, seed: int = 0,
+                        cache: bool | str = True) -> dict[str, ConvexDecomposition]:
+    """Convex parts of every link mesh (finger links checked over their contact patch)."""
+    decs: dict[str, ConvexDecomposition] = {}
+    for name, link_mesh in gripper.link_meshes.items():
+        mesh = _outward(link_mesh)
+        patches = [f.patch.vertices for f in gripper.fingers if f.link == name]
+        region = np.vstack(patches) if patches else None
+        decs[name] = decompose(mesh, region_points=region, seed=seed, cache=cache,
+                               max_fill=cfg.max_fill if patches else cfg.max_fill_other)
+    return decs
+
+
+GEOM_CLASSES = ("hand", "object")
+
+
+def model_root(gripper: Gripper, cfg: SimConfig) -> tuple[ET.Element, dict[str, ET.Element],
+                                                          dict[str, str]]:
+    """The MJCF root with compiler, memory, options and the ``hand`` / ``object`` geom
+    classes; returns ``(root, sections, common contact attributes)``, sections holding
+    ``asset``, ``worldbody``, ``equality`` and ``actuator``."""
+    root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    # room for the contacts of a shell of many prisms (MuJoCo drops constraints beyond
+    # its arena, and the fingers then sink into the part); reserved, used as needed
+    ET.SubElement(root, "size", memory=f"{ARENA_MB}M")
+    ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
+                  solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81",
+                  noslip_iterations=str(cfg.noslip_iterations))
+    default = ET.SubElement(root, "default")
+    common = {"condim": "4", "solref": _f(cfg.solref), "solimp": _f(cfg.solimp),
+              "friction": _f([cfg.friction, cfg.torsional_friction, 1e-4])}
+    d_hand = ET.SubElement(default, "default", {"class": "hand"})
+    ET.SubElement(d_hand, "geom", {"contype": str(_HAND), "conaffinity": "0", "priority": "1",
+                                   "rgba": "0.6 0.6 0.65 1", **common})
+    d_obj = ET.SubElement(default, "default", {"class": "object"})
+    ET.SubElement(d_obj, "geom", {"contype": str(_OBJECT),
+                                  "conaffinity": str(_HAND | _TABLE | _OBJECT),
+                                  "rgba": "0.9 0.5 0.2 1", **common})
+    sections = {"asset": ET.SubElement(root, "asset"),
+                "worldbody": ET.SubElement(root, "worldbody")}
+    sections["equality"] = ET.SubElement(root, "equality")
+    sections["actuator"] = ET.SubElement(root, "actuator")
+    return root, sections, common
+
+
+def add_table(world: ET.Element, common: dict[str, str], z: float) -> None:
+    """A table plane ``isf_table`` at height ``z``, normal ``+z``."""
+    ET.SubElement(world, "geom", {"name": "isf_table", "type": "plane", "size": "0 0 1",
+                                  "pos": _f([0.0, 0.0, z]), "contype": str(_TABLE),
+                                  "conaffinity": str(_HAND | _OBJECT),
+                                  "rgba": "0.8 0.8 0.8 1", **common})
+
+
+def add_mesh_geoms(asset: ET.Element, body: ET.Element, prefix: str,
+                   dec: ConvexDecomposition | None, mesh: trimesh.Trimesh | None,
+                   geom_class: str) -> None:
+    """The convex parts ``dec`` of a body, or (``dec`` None) ``mesh`` whole as MuJoCo's
+    native mesh SDF."""
+    if dec is not None:
+        _add_meshes(asset, body, prefix, dec, geom_class)
+    elif mesh is not None:
+        ET.SubElement(asset, "mesh", name=prefix, vertex=_f(np.asarray(mesh.vertices).ravel()),
+                      face=" ".join(str(int(i)) for i in np.asarray(mesh.faces).ravel()))
+        ET.SubElement(body, "geom", {"name": prefix, "type": "sdf", "mesh": prefix,
+                                     "class": geom_class})
+
+
+def add_free_body(world: ET.Element, name: str, mass: float, com: Array, inertia: Array,
+                  pos: ArrayLike | None = None) -> ET.Element:
+    """A body on a free joint ``{name}_free`` with the given mass properties."""
+    attrs = {"name": name} if pos is None else {"name": name, "pos": _f(np.asarray(pos, float))}
+    body = ET.SubElement(world, "body", attrs)
+    ET.SubElement(body, "freejoint", name=f"{name}_free")
+    _inertial(body, mass, com, inertia)
+    return body
+
+
+def add_hand(sections: dict[str, ET.Element], gripper: Gripper, cfg: SimConfig,
+             decs: dict[str, ConvexDecomposition] | None) -> _HandXml:
+    """The mocap target, the hand's bodies, joints, mimic equalities and servos
+    (``decs`` None: every link mesh whole as a native SDF)."""
+    t = gripper.table
+    parents = link_parents(t)
+    world, asset = sections["worldbody"], sections["asset"]
+    equality, actuator = sections["equality"], sections["actuator"]
+    ET.SubElement(world, "body", name="isf_target", mocap="true")
+    bodies: list[ET.Element] = []
+    joint_names: list[str] = []
+    joint_elems: list[ET.Element] = []
+    joint_entry: list[int] = []
+    for i, link in enumerate(t.link_names):
+        if parents[i] < 0:
+            body = ET.SubElement(world, "body", name="isf_gripper", gravcomp="1")
+            ET.SubElement(body, "freejoint", name="isf_gripper_free")
+        else:
+            e = int(t.chain_start[i + 1]) - 1
+            origin = t.origins[e]
+            body = ET.SubElement(bodies[parents[i]], "body", name=f"link:{link}",
+                                 pos=_f(origin[:3, 3]), quat=_f(_quat_wxyz(origin)),
+                                 gravcomp="1")
+            if t.types[e] != JOINT_FIXED:
+                jname = f"joint:{link}"
+                attrs = {"name": jname, "axis": _f(t.axes[e]), "pos": "0 0 0",
+                         "type": "slide" if t.types[e] == JOINT_PRISMATIC else "hinge"}
+                joint_elems.append(ET.SubElement(body, "joint", attrs))
+                joint_names.append(jname)
+                joint_entry.append(e)
+        bodies.append(body)
+        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
+        if decs is not None:
+            if link in decs:
+                add_mesh_geoms(asset, body, f"hand{i}", decs[link], None, "hand")
+        elif link in gripper.link_meshes:
+            add_mesh_geoms(asset, body, f"hand{i}", None, _outward(gripper.link_meshes[link]),
+                           "hand")
+
+    # actuated DOFs: master joint = first joint driven by the DOF
+    entries = np.asarray(joint_entry, dtype=np.int64)
+    j_act = t.actuated[entries] if len(entries) else np.zeros(0, np.int64)
+    j_mult = t.multiplier[entries] if len(entries) else np.zeros(0)
+    j_off = t.offset[entries] if len(entries) else np.zeros(0)
+    ET.SubElement(equality, "weld", name="isf_hold", body1="isf_target", body2="isf_gripper",
+                  relpose="0 0 0 1 0 0 0", solref="0.004 1")
+    for a in range(t.n_actuated):
+        driven = [j for j in range(len(joint_names)) if j_act[j] == a and j_mult[j] != 0]
+        if not driven:
+            raise GripperFormatError(f"actuated joint '{t.actuated_names[a]}' moves no link "
+                                     "below the base.")
+        plain = [j for j in driven if j_mult[j] == 1.0 and j_off[j] == 0.0]
+        m = plain[0] if plain else driven[0]
+        lo, hi = j_mult[m] * t.lower[a] + j_off[m], j_mult[m] * t.upper[a] + j_off[m]
+        if np.isfinite(lo) and np.isfinite(hi):
+            joint_elems[m].set("range", _f(sorted([lo, hi])))
+            joint_elems[m].set("solreflimit", "0.002 1")
+        for j in driven:
+            if j == m:
+                continue
+            ratio = j_mult[j] / j_mult[m]
+            ET.SubElement(equality, "joint", joint1=joint_names[j], joint2=joint_names[m],
+                          polycoef=_f([j_off[j] - ratio * j_off[m], ratio, 0.0, 0.0, 0.0]),
+                          solref="0.004 1")
+    for jname in joint_names:  # gains and force limits are set per trial
+        ET.SubElement(actuator, "position", name=f"servo:{jname}", joint=jname, kp="1",
+                      forcelimited="true", forcerange="-1 1")
+    return _HandXml(parents, joint_names, np.asarray(j_act, dtype=np.int64),
+                    np.asarray(j_mult, dtype=np.float64), np.asarray(j_off, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class _HandXml:
+    parents: list[int]
+    joint_names: list[str]
+    joint_actuated: IntArray
+    joint_multiplier: Array
+    joint_offset: Array
+
+
+def compile_xml(root: ET.Element) -> tuple[Any, str]:
+    """``(MjModel, xml)`` of an MJCF tree."""
+    mujoco = require_mujoco()
+    ET.indent(root)
+    xml = ET.tostring(root, encoding="unicode")
+    return mujoco.MjModel.from_xml_string(xml), xml
+
+
+def body_id(model: Any, name: str) -> int:
+    mujoco = require_mujoco()
+    return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
+
+
+def joint_id(model: Any, name: str) -> int:
+    mujoco = require_mujoco()
+    return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name))
+
+
+def hand_indices(model: Any, xml: str, gripper: Gripper, hand: _HandXml,
+                 decs: dict[str, ConvexDecomposition], cfg: SimConfig) -> dict[str, Any]:
+    """The :class:`HandModel` fields of a compiled model, as keyword arguments."""
+    mujoco = require_mujoco()
+    t = gripper.table
+    base = body_id(model, "isf_gripper")
+    link_body = {link: (base if hand.parents[i] < 0 else body_id(model, f"link:{link}"))
+                 for i, link in enumerate(t.link_names)}
+    geom_body = np.asarray(model.geom_bodyid)
+    jids = [joint_id(model, n) for n in hand.joint_names]
+    return dict(
+        model=model, xml=xml, gripper=gripper, base_body=base,
+        mocap=int(model.body_mocapid[body_id(model, "isf_target")]),
+        base_qpos=int(model.jnt_qposadr[joint_id(model, "isf_gripper_free")]),
+        base_dof=int(model.jnt_dofadr[joint_id(model, "isf_gripper_free")]),
+        joint_qpos=np.array([model.jnt_qposadr[j] for j in jids], dtype=np.int64),
+        joint_dof=np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64),
+        joint_actuated=hand.joint_actuated, joint_multiplier=hand.joint_multiplier,
+        joint_offset=hand.joint_offset,
+        actuator=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                                             f"servo:{n}") for n in hand.joint_names],
+                          dtype=np.int64),
+        link_body=link_body, finger_bodies=tuple(link_body[f.link] for f in gripper.fingers),
+        hand_geom_mask=np.isin(geom_body, sorted(set(link_body.values()))),
+        decompositions=decs, config=cfg,
+    )
+
+
 def build_model(
     gripper: Gripper,
     object_mesh: trimesh.Trimesh,
@@ -297,163 +515,36 @@ def build_model(
     GripperFormatError
         If the kinematic table cannot be turned into a tree.
     """
-    mujoco = require_mujoco()
     cfg = (config or SimConfig()).validate()
-    t = gripper.table
-    parents = link_parents(t)
-
+    link_parents(gripper.table)  # a tree, or GripperFormatError before any decomposition
     if geometry not in ("convex", "sdf"):
         raise InputError(f"geometry must be 'convex' or 'sdf', got {geometry!r}")
     object_mesh = _outward(object_mesh)
     decs: dict[str, ConvexDecomposition] = {}
-    for name, link_mesh in gripper.link_meshes.items():
-        if geometry == "sdf":
-            break
-        mesh = _outward(link_mesh)
-        patches = [f.patch.vertices for f in gripper.fingers if f.link == name]
-        region = np.vstack(patches) if patches else None
-        decs[name] = decompose(mesh, region_points=region, seed=seed, cache=cache,
-                               max_fill=cfg.max_fill if patches else cfg.max_fill_other)
     if geometry == "convex":
+        decs = hand_decompositions(gripper, cfg, seed=seed, cache=cache)
         decs["object"] = decompose(object_mesh, region_points=object_region, seed=seed,
                                    cache=cache, max_fill=cfg.max_fill,
                                    free_points=object_free)
 
-    root = ET.Element("mujoco", model=f"isfgrasp-{gripper.name}")
-    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    # room for the contacts of a shell of many prisms (MuJoCo drops constraints beyond
-    # its arena, and the fingers then sink into the part); reserved, used as needed
-    ET.SubElement(root, "size", memory=f"{ARENA_MB}M")
-    ET.SubElement(root, "option", timestep=_f(cfg.timestep), integrator="implicitfast",
-                  solver="Newton", cone="elliptic", impratio="10", gravity="0 0 -9.81",
-                  noslip_iterations=str(cfg.noslip_iterations))
-    sdf_meshes: list[tuple[ET.Element, str, trimesh.Trimesh, str]] = []
-    default = ET.SubElement(root, "default")
-    common = {"condim": "4", "solref": _f(cfg.solref), "solimp": _f(cfg.solimp),
-              "friction": _f([cfg.friction, cfg.torsional_friction, 1e-4])}
-    d_hand = ET.SubElement(default, "default", {"class": "hand"})
-    ET.SubElement(d_hand, "geom", {"contype": str(_HAND), "conaffinity": "0", "priority": "1",
-                                   "rgba": "0.6 0.6 0.65 1", **common})
-    d_obj = ET.SubElement(default, "default", {"class": "object"})
-    ET.SubElement(d_obj, "geom", {"contype": str(_OBJECT), "conaffinity": str(_HAND | _TABLE),
-                                  "rgba": "0.9 0.5 0.2 1", **common})
-    asset = ET.SubElement(root, "asset")
-    world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "body", name="isf_target", mocap="true")
-
-    bodies: list[ET.Element] = []
-    joint_names: list[str] = []
-    joint_elems: list[ET.Element] = []
-    joint_entry: list[int] = []
-    for i, link in enumerate(t.link_names):
-        if parents[i] < 0:
-            body = ET.SubElement(world, "body", name="isf_gripper", gravcomp="1")
-            ET.SubElement(body, "freejoint", name="isf_gripper_free")
-        else:
-            e = int(t.chain_start[i + 1]) - 1
-            origin = t.origins[e]
-            body = ET.SubElement(bodies[parents[i]], "body", name=f"link:{link}",
-                                 pos=_f(origin[:3, 3]), quat=_f(_quat_wxyz(origin)),
-                                 gravcomp="1")
-            if t.types[e] != JOINT_FIXED:
-                jname = f"joint:{link}"
-                attrs = {"name": jname, "axis": _f(t.axes[e]), "pos": "0 0 0",
-                         "type": "slide" if t.types[e] == JOINT_PRISMATIC else "hinge"}
-                joint_elems.append(ET.SubElement(body, "joint", attrs))
-                joint_names.append(jname)
-                joint_entry.append(e)
-        bodies.append(body)
-        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
-        if link in decs:
-            _add_meshes(asset, body, f"hand{i}", decs[link], "hand")
-        elif geometry == "sdf" and link in gripper.link_meshes:
-            sdf_meshes.append((body, f"hand{i}", _outward(gripper.link_meshes[link]), "hand"))
-
+    root, sections, common = model_root(gripper, cfg)
+    world, asset = sections["worldbody"], sections["asset"]
+    hand = add_hand(sections, gripper, cfg, decs if geometry == "convex" else None)
     obj_mass, obj_com, obj_inertia = mass_properties(object_mesh, cfg.density, cfg.object_mass)
-    obj = ET.SubElement(world, "body", name="isf_object")
-    ET.SubElement(obj, "freejoint", name="isf_object_free")
-    _inertial(obj, obj_mass, obj_com, obj_inertia)
-    if geometry == "convex":
-        _add_meshes(asset, obj, "object", decs["object"], "object")
-    else:
-        sdf_meshes.append((obj, "object", object_mesh, "object"))
-        for parent, name, mesh, cls in sdf_meshes:  # MuJoCo's native mesh SDF (octree)
-            ET.SubElement(asset, "mesh", name=name, vertex=_f(np.asarray(mesh.vertices).ravel()),
-                          face=" ".join(str(int(i)) for i in np.asarray(mesh.faces).ravel()))
-            ET.SubElement(parent, "geom", {"name": name, "type": "sdf", "mesh": name,
-                                           "class": cls})
+    obj = add_free_body(world, "isf_object", obj_mass, obj_com, obj_inertia)
+    add_mesh_geoms(asset, obj, "object", decs.get("object"), object_mesh, "object")
     table_z = None
     if table:
         table_z = float(np.asarray(object_mesh.vertices)[:, 2].min())
-        ET.SubElement(world, "geom", {"name": "isf_table", "type": "plane", "size": "0 0 1",
-                                      "pos": _f([0.0, 0.0, table_z]), "contype": str(_TABLE),
-                                      "conaffinity": str(_HAND | _OBJECT),
-                                      "rgba": "0.8 0.8 0.8 1", **common})
-
-    # actuated DOFs: master joint = first joint driven by the DOF
-    entries = np.asarray(joint_entry, dtype=np.int64)
-    j_act = t.actuated[entries] if len(entries) else np.zeros(0, np.int64)
-    j_mult = t.multiplier[entries] if len(entries) else np.zeros(0)
-    j_off = t.offset[entries] if len(entries) else np.zeros(0)
-    equality = ET.SubElement(root, "equality")
-    ET.SubElement(equality, "weld", name="isf_hold", body1="isf_target", body2="isf_gripper",
-                  relpose="0 0 0 1 0 0 0", solref="0.004 1")
-    actuator = ET.SubElement(root, "actuator")
-    for a in range(t.n_actuated):
-        driven = [j for j in range(len(joint_names)) if j_act[j] == a and j_mult[j] != 0]
-        if not driven:
-            raise GripperFormatError(f"actuated joint '{t.actuated_names[a]}' moves no link "
-                                     "below the base.")
-        plain = [j for j in driven if j_mult[j] == 1.0 and j_off[j] == 0.0]
-        m = plain[0] if plain else driven[0]
-        lo, hi = j_mult[m] * t.lower[a] + j_off[m], j_mult[m] * t.upper[a] + j_off[m]
-        if np.isfinite(lo) and np.isfinite(hi):
-            joint_elems[m].set("range", _f(sorted([lo, hi])))
-            joint_elems[m].set("solreflimit", "0.002 1")
-        for j in driven:
-            if j == m:
-                continue
-            ratio = j_mult[j] / j_mult[m]
-            ET.SubElement(equality, "joint", joint1=joint_names[j], joint2=joint_names[m],
-                          polycoef=_f([j_off[j] - ratio * j_off[m], ratio, 0.0, 0.0, 0.0]),
-                          solref="0.004 1")
-    for jname in joint_names:  # gains and force limits are set per trial
-        ET.SubElement(actuator, "position", name=f"servo:{jname}", joint=jname, kp="1",
-                      forcelimited="true", forcerange="-1 1")
-
-    ET.indent(root)
-    xml = ET.tostring(root, encoding="unicode")
-    model = mujoco.MjModel.from_xml_string(xml)
-
-    def jid(name: str) -> int:
-        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name))
-
-    def bid(name: str) -> int:
-        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
-
-    base, objb = bid("isf_gripper"), bid("isf_object")
-    link_body = {link: (base if parents[i] < 0 else bid(f"link:{link}"))
-                 for i, link in enumerate(t.link_names)}
-    hand_bodies = set(link_body.values())
+        add_table(world, common, table_z)
+    model, xml = compile_xml(root)
+    objb = body_id(model, "isf_object")
     geom_body = np.asarray(model.geom_bodyid)
-    jids = [jid(n) for n in joint_names]
     return SimModel(
-        model=model, xml=xml, gripper=gripper, object_mesh=object_mesh, object_mass=obj_mass,
-        object_com=obj_com, table_z=table_z, base_body=base, object_body=objb,
-        mocap=int(model.body_mocapid[bid("isf_target")]),
-        base_qpos=int(model.jnt_qposadr[jid("isf_gripper_free")]),
-        object_qpos=int(model.jnt_qposadr[jid("isf_object_free")]),
-        base_dof=int(model.jnt_dofadr[jid("isf_gripper_free")]),
-        object_dof=int(model.jnt_dofadr[jid("isf_object_free")]),
-        joint_qpos=np.array([model.jnt_qposadr[j] for j in jids], dtype=np.int64),
-        joint_dof=np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64),
-        joint_actuated=np.asarray(j_act, dtype=np.int64), joint_multiplier=np.asarray(j_mult),
-        joint_offset=np.asarray(j_off),
-        actuator=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                             f"servo:{n}") for n in joint_names], dtype=np.int64),
-        link_body=link_body,
-        finger_bodies=tuple(link_body[f.link] for f in gripper.fingers),
-        hand_geom_mask=np.isin(geom_body, sorted(hand_bodies)),
+        **hand_indices(model, xml, gripper, hand, decs, cfg),
+        object_mesh=object_mesh, object_mass=obj_mass, object_com=obj_com, table_z=table_z,
+        object_body=objb,
+        object_qpos=int(model.jnt_qposadr[joint_id(model, "isf_object_free")]),
+        object_dof=int(model.jnt_dofadr[joint_id(model, "isf_object_free")]),
         object_geom_mask=geom_body == objb,
-        decompositions=decs, config=cfg,
     )

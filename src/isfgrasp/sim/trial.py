@@ -47,13 +47,14 @@ from ..frames import (
 )
 from ._deps import require_mujoco
 from .config import SimConfig
-from .mjcf import SimModel
+from .mjcf import HandModel, SimModel
 
 if TYPE_CHECKING:
     from ..gripper import Gripper
 
 __all__ = ["TrialResult", "GraspSetup", "setup_grasp", "run_trial", "settle_on_table",
-           "closing_gains", "joint_gains"]
+           "closing_gains", "joint_gains", "configure_servos", "pose_qpos", "qpos_pose",
+           "min_jerk"]
 
 Array = NDArray[np.float64]
 
@@ -137,12 +138,12 @@ class GraspSetup:
     notes: tuple[str, ...] = field(default=())
 
 
-def _pose_qpos(T: Array) -> Array:
+def pose_qpos(T: Array) -> Array:
     x, y, z, w = quaternion_xyzw_from_matrix(T)
     return np.array([T[0, 3], T[1, 3], T[2, 3], w, x, y, z])
 
 
-def _qpos_pose(qpos: Array) -> Array:
+def qpos_pose(qpos: Array) -> Array:
     w, x, y, z = qpos[3:7]
     return make_pose(matrix_from_quaternion_xyzw([x, y, z, w]), qpos[:3])
 
@@ -176,7 +177,7 @@ def _finger_centroids(gripper: Gripper, q: Array) -> list[tuple[Array, Array]]:
     return out
 
 
-def joint_gains(sm: SimModel, q: Array) -> tuple[Array, Array]:
+def joint_gains(sm: HandModel, q: Array) -> tuple[Array, Array]:
     """Per MuJoCo hand joint: signed ``G`` and the number of fingers it moves, from
     MuJoCo's Jacobian at the patch centroids (hand base at the origin)."""
     mj = require_mujoco()
@@ -199,7 +200,7 @@ def joint_gains(sm: SimModel, q: Array) -> tuple[Array, Array]:
     return np.where(signed < 0, -total, total), np.maximum(count, 1)
 
 
-def setup_grasp(sm: SimModel, gripper2object: ArrayLike, q: ArrayLike, *,
+def setup_grasp(sm: HandModel, gripper2object: ArrayLike, q: ArrayLike, *,
                 config: SimConfig, object2world: ArrayLike | None = None) -> GraspSetup:
     """Start poses, start joints and servo targets of one grasp.
 
@@ -242,7 +243,7 @@ def setup_grasp(sm: SimModel, gripper2object: ArrayLike, q: ArrayLike, *,
     return GraspSetup(O2W @ G, O2W, qa, q_open, target, gain, travel, tuple(notes))
 
 
-def _min_jerk(s: float) -> float:
+def min_jerk(s: float) -> float:
     s = min(max(s, 0.0), 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
@@ -251,10 +252,10 @@ def _shake_angle(t: float, period: float, amplitude: float) -> float:
     """0 -> +A -> -A -> 0 in one period, minimum-jerk segments (zero speed at the turns)."""
     u = t / period
     if u <= 0.25:
-        return amplitude * _min_jerk(u / 0.25)
+        return amplitude * min_jerk(u / 0.25)
     if u <= 0.75:
-        return amplitude * (1.0 - 2.0 * _min_jerk((u - 0.25) / 0.5))
-    return -amplitude * (1.0 - _min_jerk((u - 0.75) / 0.25))
+        return amplitude * (1.0 - 2.0 * min_jerk((u - 0.25) / 0.5))
+    return -amplitude * (1.0 - min_jerk((u - 0.75) / 0.25))
 
 
 def _rot(axis: int, angle: float) -> Array:
@@ -266,6 +267,23 @@ def _rot(axis: int, angle: float) -> Array:
     return R
 
 
+def configure_servos(sm: HandModel, setup: GraspSetup, force: float, cfg: SimConfig) -> None:
+    """Set the hand's servos for grip force ``force`` (N): force limit ``F * G`` per joint,
+    a gain that saturates beyond half the overshoot, damping for ``closing_speed`` and
+    armature for ``finger_acceleration`` (see the module docstring)."""
+    m = sm.model
+    tau = force * setup.gain
+    kp = 2.0 * tau / (cfg.overshoot / setup.travel)  # saturates beyond half the overshoot
+    act = sm.actuator
+    m.actuator_forcerange[act] = np.stack([-tau, tau], axis=1)
+    m.actuator_gainprm[act, 0] = kp
+    m.actuator_biasprm[act, 0] = 0.0
+    m.actuator_biasprm[act, 1] = -kp
+    m.actuator_biasprm[act, 2] = 0.0
+    m.dof_damping[sm.joint_dof] = tau / (cfg.closing_speed / setup.travel)
+    m.dof_armature[sm.joint_dof] = tau / (cfg.finger_acceleration / setup.travel)
+
+
 class _Sim:
     """One reset MuJoCo data with the per-trial model fields set."""
 
@@ -273,26 +291,17 @@ class _Sim:
         self.mj = require_mujoco()
         self.sm, self.setup, self.cfg = sm, setup, cfg
         m = sm.model
-        tau = force * setup.gain
-        kp = 2.0 * tau / (cfg.overshoot / setup.travel)  # saturates beyond half the overshoot
-        act = sm.actuator
-        m.actuator_forcerange[act] = np.stack([-tau, tau], axis=1)
-        m.actuator_gainprm[act, 0] = kp
-        m.actuator_biasprm[act, 0] = 0.0
-        m.actuator_biasprm[act, 1] = -kp
-        m.actuator_biasprm[act, 2] = 0.0
-        m.dof_damping[sm.joint_dof] = tau / (cfg.closing_speed / setup.travel)
-        m.dof_armature[sm.joint_dof] = tau / (cfg.finger_acceleration / setup.travel)
+        configure_servos(sm, setup, force, cfg)
         self.data = d = self.mj.MjData(m)
         self.mj.mj_resetData(m, d)
-        d.qpos[sm.base_qpos:sm.base_qpos + 7] = _pose_qpos(setup.gripper2world)
-        d.qpos[sm.object_qpos:sm.object_qpos + 7] = _pose_qpos(setup.object2world)
+        d.qpos[sm.base_qpos:sm.base_qpos + 7] = pose_qpos(setup.gripper2world)
+        d.qpos[sm.object_qpos:sm.object_qpos + 7] = pose_qpos(setup.object2world)
         d.qpos[sm.joint_qpos] = sm.joint_values(setup.q_open)
         d.ctrl[sm.actuator] = setup.target
         self.set_target(setup.gripper2world)
 
     def set_target(self, T: Array) -> None:
-        q = _pose_qpos(T)
+        q = pose_qpos(T)
         self.data.mocap_pos[self.sm.mocap] = q[:3]
         self.data.mocap_quat[self.sm.mocap] = q[3:]
 
@@ -413,7 +422,7 @@ def run_trial(sm: SimModel, setup: GraspSetup, force: float, *, config: SimConfi
             s = i / n
             if name == "lift":
                 T = T0.copy()
-                T[2, 3] += cfg.lift_height * _min_jerk(s)
+                T[2, 3] += cfg.lift_height * min_jerk(s)
             elif name.startswith("shake"):
                 R = _rot(0 if name == "shake_x" else 1, _shake_angle(s * duration, duration,
                                                                       cfg.shake_angle))
@@ -462,12 +471,12 @@ def settle_on_table(sm: SimModel, *, config: SimConfig) -> Array:
     d = mj.MjData(m)
     mj.mj_resetData(m, d)
     m.opt.gravity[:] = (0.0, 0.0, -9.81)
-    d.qpos[sm.base_qpos:sm.base_qpos + 7] = _pose_qpos(far)
+    d.qpos[sm.base_qpos:sm.base_qpos + 7] = pose_qpos(far)
     d.mocap_pos[sm.mocap] = far[:3, 3]
-    d.qpos[sm.object_qpos:sm.object_qpos + 7] = _pose_qpos(start)
+    d.qpos[sm.object_qpos:sm.object_qpos + 7] = pose_qpos(start)
     d.qpos[sm.joint_qpos] = d.ctrl[sm.actuator] = sm.joint_values(sm.gripper.initial)
     for _ in range(int(round(config.table_settle_time / m.opt.timestep))):
         mj.mj_step(m, d)
-    return _qpos_pose(np.asarray(d.qpos[sm.object_qpos:sm.object_qpos + 7]))
+    return qpos_pose(np.asarray(d.qpos[sm.object_qpos:sm.object_qpos + 7]))
 
 
