@@ -1,4 +1,4 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
 input, 1 unexpected failure) and prints one clear line per error.
@@ -156,6 +156,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--gripper", help="default: the gripper in the grasps file")
     s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
     s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("--object-pose", type=Path, metavar="POSE.json",
+                   help="4x4 object-to-cloud pose (JSON list of 4 rows) placing the true mesh "
+                        "in the grasps' frame; with the file's scene.table the part rests on "
+                        "that table and each grasp runs from its pre-grasp")
     s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
@@ -164,6 +168,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+
+    from .sim.cli import add_pick_parser
+
+    add_pick_parser(sub)
     return ap
 
 
@@ -188,6 +196,10 @@ def main(argv: list[str] | None = None) -> int:
             from .sim.cli import simulate_command
 
             return simulate_command(args)
+        if args.command == "pick":
+            from .sim.cli import pick_command
+
+            return pick_command(args)
         if args.command == "demo":
             return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
                              samples=args.samples, clusters=args.clusters, seed=args.seed,

@@ -200,6 +200,8 @@ class CellModel(HandModel):
     geom_part : (ngeom,) int
         The part a geom belongs to, ``-1`` for the hand and the table.
     table_geom : int
+    geom_contype, geom_conaffinity : (ngeom,) int
+        The compiled collision bits (a removed part's are zeroed in ``model``).
     """
 
     part_meshes: tuple[trimesh.Trimesh, ...]
@@ -210,6 +212,8 @@ class CellModel(HandModel):
     part_dof: IntArray
     geom_part: IntArray
     table_geom: int
+    geom_contype: IntArray
+    geom_conaffinity: IntArray
 
 
 def build_cell_model(gripper: Gripper, parts: Sequence[trimesh.Trimesh], *,
@@ -284,6 +288,8 @@ def build_cell_model(gripper: Gripper, parts: Sequence[trimesh.Trimesh], *,
         part_dof=np.array([model.jnt_dofadr[j] for j in jids], np.int64),
         geom_part=geom_part,
         table_geom=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "isf_table")),
+        geom_contype=np.asarray(model.geom_contype, dtype=np.int64).copy(),
+        geom_conaffinity=np.asarray(model.geom_conaffinity, dtype=np.int64).copy(),
     )
 
 
@@ -378,8 +384,7 @@ class CellSim:
         self.data = self.mj.MjData(cm.model)
         self.mj.mj_resetData(cm.model, self.data)
         self.active = np.ones(len(cm.part_body), dtype=bool)
-        self._contype = np.asarray(cm.model.geom_contype).copy()
-        self._conaffinity = np.asarray(cm.model.geom_conaffinity).copy()
+        self.restore_model()
         self.park()
 
     # ------------------------------------------------------------------ state
@@ -426,10 +431,11 @@ class CellSim:
         self.set_part_pose(i, make_pose(translation=[10.0 + i, 0.0, 1.0]))
 
     def restore_model(self) -> None:
-        """Undo :meth:`remove_part`'s changes to the shared model (contacts, gravity)."""
+        """Undo :meth:`remove_part`'s changes to the shared model (contacts, gravity); a
+        new :class:`CellSim` does it too."""
         cm = self.cm
-        cm.model.geom_contype[:] = self._contype
-        cm.model.geom_conaffinity[:] = self._conaffinity
+        cm.model.geom_contype[:] = cm.geom_contype
+        cm.model.geom_conaffinity[:] = cm.geom_conaffinity
         cm.model.body_gravcomp[cm.part_body] = 0.0
 
     def step(self, n: int = 1) -> None:

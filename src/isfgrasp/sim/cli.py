@@ -9,12 +9,15 @@ one line per grasp (progress) and a summary, and writes the JSON report and, wit
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
+from typing import Any
 
 from .report import GraspSimResult, write_sim_report
 from .simulate import simulate_grasps
 
-__all__ = ["simulate_command"]
+__all__ = ["simulate_command", "pick_command", "add_pick_parser"]
 
 
 def _say(text: str) -> None:
@@ -45,6 +48,7 @@ def simulate_command(args: argparse.Namespace) -> int:
         grip_force=getattr(args, "grip_force", None), friction=getattr(args, "friction", None),
         margin=not getattr(args, "no_margin", False),
         geometry="sdf" if getattr(args, "sdf", False) else "convex",
+        object_pose=getattr(args, "object_pose", None),
     )
     path = write_sim_report(report, args.output)
     image = getattr(args, "image", None)
@@ -58,4 +62,51 @@ def simulate_command(args: argparse.Namespace) -> int:
          + (f", picture: {image}" if image is not None else ""))
     for note in report.notes:
         _say(f"note: {note}")
+    return 0
+
+
+def add_pick_parser(sub: Any) -> None:
+    """Register ``isfgrasp pick`` on the command line's subparsers."""
+    p = sub.add_parser("pick", help="drop parts on a table and pick them one by one (MuJoCo)")
+    p.add_argument("parts", type=Path, nargs="+", metavar="PART", help="part meshes")
+    p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
+    p.add_argument("--scale", type=float, default=1.0,
+                   help="factor from the parts' file units to metres (default 1)")
+    p.add_argument("--views", type=int, choices=[1, 2], default=1, help="cameras (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of drop, noise, planner")
+    p.add_argument("--samples", type=int, default=60, help="ISF samples per pick (default 60)")
+    p.add_argument("--max-attempts", type=int, help="default: twice the number of parts")
+    p.add_argument("--planner", choices=["cell", "mesh"], default="cell",
+                   help="plan on the camera views (default) or on the true meshes")
+    p.add_argument("-o", "--output", type=Path, default=Path("pick.json"))
+    p.add_argument("--image", type=Path, help="also write a PNG, one panel per attempt")
+
+
+def pick_command(args: argparse.Namespace) -> int:
+    """Run ``isfgrasp pick`` with parsed ``args``; returns the exit code (0)."""
+    from ..cell import CellConfig
+    from ..io import atomic_write_text
+    from ..planner import PlanConfig
+    from .pick import PickAttempt, PickConfig, pick, pick_dict
+
+    def line(a: PickAttempt) -> None:
+        what = f"picked part {a.picked}" if a.picked is not None else f"missed ({a.reason})"
+        _say(f"attempt {a.attempt}: {what}; planning {a.planning_s:.2f} s")
+
+    cfg = PickConfig(views=args.views, max_attempts=args.max_attempts)
+    cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
+                      table=(0.0, 0.0, 1.0, 0.0))
+    report = pick([(p, args.scale) for p in args.parts], args.gripper, views=args.views,
+                  seed=args.seed, planner=args.planner, config=cfg, cell_config=cell,
+                  progress=line)
+    doc = pick_dict(report)
+    image = None
+    if args.image is not None:
+        from .pick_image import render_pick
+
+        image = render_pick(args.image, report, gripper=args.gripper)
+    atomic_write_text(args.output, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    s = doc["summary"]
+    _say(f"cleared {s['cleared']} of {s['parts']} parts in {s['attempts']} attempts; report: "
+         f"{args.output}" + (f", picture: {image}" if image is not None else ""))
     return 0

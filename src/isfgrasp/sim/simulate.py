@@ -15,9 +15,11 @@ import trimesh
 from pykdtree.kdtree import KDTree
 
 from ..errors import GraspFileError, InputError, ObjectFormatError
+from .cell import CellSimConfig, pose_change
 from .config import SimConfig
 from .lift import LiftResult, lift_test
 from .mjcf import build_model
+from .posed import file_table, load_object_pose, object_frame_entries, simulate_on_table
 from .report import GraspSimResult, SimReport
 from .trial import settle_on_table, setup_grasp
 
@@ -214,6 +216,8 @@ def simulate_grasps(
     cache: bool | str = True,
     progress: Progress | None = None,
     geometry: str = "convex",
+    object_pose: str | os.PathLike[str] | np.ndarray | None = None,
+    cell: CellSimConfig | None = None,
 ) -> SimReport:
     """Lift-and-shake test of every grasp of a grasps file (see :mod:`isfgrasp.sim.lift`).
 
@@ -246,6 +250,14 @@ def simulate_grasps(
     geometry : {"convex", "sdf"}
         Collision geometry, see :func:`isfgrasp.sim.mjcf.build_model` (``"sdf"``: MuJoCo's
         native mesh SDF, the exact but slow cross-check).
+    object_pose : path or (4, 4) array, optional
+        The object-to-cloud pose (a JSON file holding a list of 4 rows): the grasps'
+        poses are in the cloud frame and the true mesh is placed there. When the grasps
+        file records a support plane (``scene.table``) the part rests on that table and
+        each grasp is executed from its pre-grasp (:mod:`isfgrasp.sim.posed`); ``table``
+        is then not needed.
+    cell : CellSimConfig, optional
+        Execution settings on the file's table (approach speed, rest limits).
 
     Returns
     -------
@@ -314,6 +326,18 @@ def simulate_grasps(
         raise ObjectFormatError("the simulation needs a mesh, this file is a point cloud.",
                                 path=path, fix="pass a mesh of the object (--object).")
 
+    plane = file_table(doc, source)
+    object2world = None if object_pose is None else load_object_pose(object_pose)
+    if plane is not None:
+        if geometry != "convex":
+            raise InputError("a grasps file with a table is simulated with convex geometry.",
+                             fix="leave out --sdf")
+        return _simulate_cell(doc, entries, g, gripper_path, obj.mesh, path, factor,
+                              np.eye(4) if object2world is None else object2world, plane,
+                              cfg, cell, seed, cache, progress, source, notes, t_start)
+    if object2world is not None:
+        entries = object_frame_entries(entries, object2world)
+
     poses, qs, clear = [], [], []
     for e in entries:
         try:
@@ -329,6 +353,16 @@ def simulate_grasps(
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
                      object_region=region, object_free=free, geometry=geometry)
     object2world = settle_on_table(sm, config=cfg) if table else None
+    fell: str | None = None
+    if object2world is not None:
+        limits = cell or CellSimConfig()
+        mm, deg = pose_change(np.eye(4), object2world)
+        if mm > limits.max_rest_mm or deg > limits.max_rest_deg:
+            fell = (f"moved before contact: the part does not rest on the table in its file "
+                    f"orientation (it moved {mm:.1f} mm / {deg:.1f} deg while settling); not "
+                    "grasped in the pose it fell into")
+            notes.append(fell)
+            logger.warning(fell)
     model_s = time.perf_counter() - t_model
     for name, dec in sm.decompositions.items():
         if not dec.passed:
@@ -339,6 +373,12 @@ def simulate_grasps(
     for i, e in enumerate(entries):
         rank = int(e.get("rank", i + 1)) if isinstance(e.get("rank", i + 1), int) else i + 1
         planned_pose, planned_q = _planned(e, g.joint_names)
+        if fell is not None:
+            results.append(GraspSimResult(rank, _failed(fell, len(g.fingers)), planned_pose,
+                                          planned_q))
+            if progress is not None:
+                progress(i, len(entries), results[-1])
+            continue
         try:
             joints = e.get("joints") or {}
             if set(joints) != names:
@@ -371,3 +411,43 @@ def simulate_grasps(
         notes=tuple(notes), model_s=model_s,
         total_s=time.perf_counter() - t_start,
     )
+
+
+def _simulate_cell(doc: Mapping[str, Any], entries: list[Any], g: Gripper,
+                   gripper_path: str | None, mesh: trimesh.Trimesh, path: Path, factor: float,
+                   object2world: np.ndarray, plane: np.ndarray, cfg: SimConfig,
+                   cell: CellSimConfig | None, seed: int, cache: bool | str,
+                   progress: Progress | None, source: str | None, notes: list[str],
+                   t_start: float) -> SimReport:
+    """:func:`simulate_grasps` for a grasps file with a support plane (cloud frame)."""
+    W2O = np.linalg.inv(object2world)
+    poses, qs, planned = [], [], []
+    for e in entries:
+        pose, q = _planned(e, g.joint_names)
+        planned.append((None if pose is None else W2O @ pose, q))
+        if pose is not None and q is not None:
+            poses.append(W2O @ pose)
+            qs.append(q)
+    t_model = time.perf_counter()
+    region, free = grasp_space(g, mesh, poses, qs)
+    results, decomposition = simulate_on_table(
+        g, mesh, object2world, plane, entries, config=cfg, cell=cell, region=region,
+        free=free, seed=seed, cache=cache, source=source)
+    notes.append("executed on the grasps file's table: pre-grasp, straight approach, close, "
+                 f"lift {cfg.lift_height * 100:g} cm along the table normal (no shake, no force "
+                 "margin)")
+    out: list[GraspSimResult] = []
+    for i, (e, lift) in enumerate(zip(entries, results, strict=True)):
+        rank = int(e.get("rank", i + 1)) if isinstance(e.get("rank", i + 1), int) else i + 1
+        out.append(GraspSimResult(rank, lift, planned[i][0], planned[i][1]))
+        if progress is not None:
+            progress(i, len(entries), out[-1])
+    from ..hold import mass_properties
+
+    mass = mass_properties(mesh, cfg.density, cfg.object_mass)[0]
+    return SimReport(
+        grasps=tuple(out), grasps_file=source, object_path=str(path.resolve()), scale=factor,
+        object_mass_kg=mass, gripper_name=g.name, gripper_path=gripper_path, table=True,
+        config=cfg, decomposition=decomposition, finger_links=tuple(f.link for f in g.fingers),
+        joint_names=tuple(g.joint_names), notes=tuple(notes),
+        model_s=time.perf_counter() - t_model, total_s=time.perf_counter() - t_start)

@@ -1,0 +1,451 @@
+"""Sequential picking in MuJoCo: the paper's clutter experiment, repeatable.
+
+:func:`pick` drops the parts onto a table from seeded random poses and lets MuJoCo settle
+them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clear or
+``2 N`` attempts were made:
+
+1. render a depth image from each camera by ray casting the *true* meshes at their
+   settled poses and the table (:mod:`isfgrasp.camera`: 640 x 480, 60 degree field of
+   view, 0.4 m from the table centre at 45 degrees elevation; the second view from the
+   opposite azimuth; 0.5 mm depth noise);
+2. plan on the unsegmented cloud of the views with :func:`isfgrasp.cell.plan_cell`, the
+   table given (``planner="cell"``), or on the true meshes one by one with
+   :func:`isfgrasp.cell.plan_on_table` (``planner="mesh"``, what the geometry allows);
+3. execute the top grasp (pre-grasp, straight approach, close under force, lift 10 cm;
+   :meth:`CellSim.execute`), take a part that came up in the hand out of the cell,
+   re-settle the rest.
+
+The world frame of views, plans and the report is the table frame (table ``z = 0``,
+``+z`` up). A miss is reported with its kind: ``no_grasp`` (nothing planned),
+``pregrasp_collision``, ``approach_collision`` (the hand hit the table, or a part moved
+more than 1 mm / 2 degrees before the fingers closed), ``closed_on_nothing``,
+``slipped``, ``lifted_several``, ``simulator``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+from ..errors import InputError
+from ..frames import make_pose, random_rotations
+from .cell import CellSim, CellSimConfig, ExecGrasp, ExecResult, build_cell_model
+from .config import SimConfig
+
+if TYPE_CHECKING:
+    from ..camera import Camera
+    from ..cell import CellConfig
+    from ..gripper import Gripper
+    from ..views import View
+
+__all__ = ["PickConfig", "PickAttempt", "PickReport", "pick", "cameras", "render_views",
+           "load_parts", "pick_dict"]
+
+Array = NDArray[np.float64]
+PartSpec = tuple["str | os.PathLike[str] | trimesh.Trimesh", float]
+Progress = Callable[["PickAttempt"], None]
+
+TABLE_SIZE = 0.6
+"""Side (m) of the table square the cameras see."""
+
+
+@dataclass(frozen=True)
+class PickConfig:
+    """The cell's cameras, drop and attempt budget.
+
+    Attributes
+    ----------
+    views : int
+        Number of cameras (1 or 2).
+    distance, elevation_deg, azimuth_deg : float
+        Camera placement about the table centre (0.4 m, 45 degrees, 0); the second camera
+        sits at ``azimuth_deg + 180``.
+    width, height, fov_y_deg : camera image (640 x 480, 60 degrees).
+    noise_std : float, m
+        Depth noise (0.0005).
+    drop_radius : float, m
+        Parts are dropped above a disc of this radius about the table centre (0.03).
+    drop_gap : float, m
+        Vertical gap between the dropped parts' bounding spheres (0.005).
+    max_attempts : int or None
+        Default ``2 N``.
+    """
+
+    views: int = 1
+    distance: float = 0.4
+    elevation_deg: float = 45.0
+    azimuth_deg: float = 0.0
+    width: int = 640
+    height: int = 480
+    fov_y_deg: float = 60.0
+    noise_std: float = 0.0005
+    drop_radius: float = 0.03
+    drop_gap: float = 0.005
+    max_attempts: int | None = None
+
+    def validate(self) -> PickConfig:
+        if self.views not in (1, 2):
+            raise InputError(f"views must be 1 or 2, got {self.views!r}.", field="--views",
+                             fix="use 1 or 2 cameras")
+        if self.max_attempts is not None and self.max_attempts < 1:
+            raise InputError(f"max_attempts must be at least 1, got {self.max_attempts!r}.")
+        for name in ("distance", "fov_y_deg", "drop_radius"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"PickConfig.{name} must be positive, got {v!r}.")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise InputError(f"PickConfig.noise_std must be >= 0, got {self.noise_std!r}.")
+        return self
+
+
+@dataclass(frozen=True, eq=False)
+class PickAttempt:
+    """One attempt: what was planned, what happened.
+
+    Attributes
+    ----------
+    attempt : int
+        1-based.
+    on_table : tuple of int
+        Parts on the table before the attempt.
+    kind : str
+        ``ok`` or the failure kind (module docstring).
+    reason : str or None
+    picked : int or None
+        The part that came up in the hand.
+    planning_s : float
+        Wall-clock planning time (preprocessing and planning).
+    grasp : dict or None
+        The executed grasp: ``pose``, ``pregrasp_pose``, ``joints``, ``open_joints``,
+        ``approach``, ``segment``, ``hold_force_n``, ``in_unseen``.
+    result : ExecResult or None
+    cloud : (n, 3) float
+        The fused view points (table frame), for pictures; not in the JSON.
+    part_poses : list of (4, 4)
+        Every part's pose before the attempt (table frame); removed parts excluded.
+    """
+
+    attempt: int
+    on_table: tuple[int, ...]
+    kind: str
+    reason: str | None
+    picked: int | None
+    planning_s: float
+    grasp: dict[str, Any] | None
+    result: ExecResult | None
+    cloud: Array = field(repr=False)
+    part_poses: dict[int, Array] = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class PickReport:
+    """The whole run.
+
+    Attributes
+    ----------
+    parts : tuple of dict
+        ``name``, ``scale``, ``mass_kg`` per part.
+    attempts : tuple of PickAttempt
+    cleared : int
+        Parts that came up in the hand.
+    gripper_name : str
+    config : PickConfig
+    planner : str
+    seed : int
+    settle_s : tuple of float
+        Simulated settling time after the drop and after each attempt.
+    total_s : float
+    notes : tuple of str
+    """
+
+    parts: tuple[dict[str, Any], ...]
+    attempts: tuple[PickAttempt, ...]
+    cleared: int
+    gripper_name: str
+    config: PickConfig
+    planner: str
+    seed: int
+    settle_s: tuple[float, ...]
+    total_s: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.parts)
+
+    @property
+    def attempts_per_part(self) -> float:
+        return len(self.attempts) / max(self.cleared, 1)
+
+
+def load_parts(parts: Sequence[PartSpec]) -> tuple[list[trimesh.Trimesh], list[str]]:
+    """Meshes in metres (centred on their centre of mass) and names from ``(mesh or path,
+    scale)`` pairs.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file, a point cloud, a bad scale.
+    """
+    from ..objects import load_object, object_from_mesh
+
+    meshes, names = [], []
+    for k, (spec, scale) in enumerate(parts):
+        if isinstance(spec, trimesh.Trimesh):
+            obj = object_from_mesh(spec, scale=scale)
+            name = f"part{k}"
+        else:
+            obj = load_object(Path(spec), scale=scale)
+            name = Path(spec).stem
+        if obj.mesh is None:
+            raise InputError("a part must be a mesh, this file is a point cloud.",
+                             path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
+                             fix="pass the part's mesh (STL, OBJ, PLY with faces, ...)")
+        mesh = obj.mesh.copy()
+        centre = mesh.center_mass if mesh.is_watertight else mesh.centroid
+        mesh.apply_translation(-np.asarray(centre))
+        meshes.append(mesh)
+        names.append(name)
+    if not meshes:
+        raise InputError("pick needs at least one part.", field="PART",
+                         fix="give one or more mesh files")
+    return meshes, names
+
+
+def cameras(config: PickConfig) -> list[Camera]:
+    """The cell's cameras, looking at the table centre (table frame)."""
+    from ..camera import orbit_camera
+
+    return [orbit_camera((0.0, 0.0, 0.0), config.distance, config.elevation_deg,
+                         config.azimuth_deg + 180.0 * k, width=config.width,
+                         height=config.height, fov_y_deg=config.fov_y_deg)
+            for k in range(config.views)]
+
+
+def _table_mesh() -> trimesh.Trimesh:
+    table = trimesh.creation.box([TABLE_SIZE, TABLE_SIZE, 0.01])
+    table.apply_translation([0.0, 0.0, -0.005])
+    return table
+
+
+def render_views(meshes: Sequence[trimesh.Trimesh], config: PickConfig, *, seed: int = 0
+                 ) -> list[View]:
+    """One view per camera of the meshes (table frame) and the table, ray cast."""
+    from ..camera import render_depth
+    from ..views import view_from_depth
+
+    scene = [*meshes, _table_mesh()]
+    return [view_from_depth(render_depth(scene, cam, noise_std=config.noise_std,
+                                         seed=seed * 7919 + k))
+            for k, cam in enumerate(cameras(config))]
+
+
+def _drop_poses(meshes: Sequence[trimesh.Trimesh], config: PickConfig,
+                rng: np.random.Generator) -> list[Array]:
+    """Random orientations, positions above the drop disc, stacked so no two overlap."""
+    rotations = random_rotations(rng, len(meshes))
+    poses, z = [], 0.0
+    for mesh, R in zip(meshes, rotations, strict=True):
+        r = float(np.linalg.norm(np.asarray(mesh.vertices), axis=1).max())
+        z += r + config.drop_gap
+        a, rho = rng.uniform(0.0, 2.0 * math.pi), config.drop_radius * math.sqrt(rng.random())
+        poses.append(make_pose(R, [rho * math.cos(a), rho * math.sin(a), z]))
+        z += r
+    return poses
+
+
+def _posed(cm_meshes: Sequence[trimesh.Trimesh], poses: dict[int, Array]
+           ) -> list[trimesh.Trimesh]:
+    out = []
+    for i, T in poses.items():
+        m = cm_meshes[i].copy()
+        m.apply_transform(T)
+        out.append(m)
+    return out
+
+
+def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellConfig,
+          planner: str, seed: int) -> tuple[ExecGrasp | None, dict[str, Any] | None, Array,
+                                            float, str | None]:
+    """Plan one pick: ``(grasp, record, cloud, seconds, why none)``."""
+    from ..cell import plan_cell, plan_on_table
+    from ..errors import ObjectFormatError
+    from ..objects import object_from_mesh
+
+    on = [int(i) for i in np.flatnonzero(sim.active)]
+    poses = {i: sim.part_pose(i) for i in on}
+    meshes = _posed(sim.cm.part_meshes, poses)
+    t0 = time.perf_counter()
+    cloud = np.zeros((0, 3))
+    best = None
+    try:
+        if planner == "cell":
+            views = render_views(meshes, config, seed=seed)
+            cloud = np.concatenate([v.points for v in views])
+            plan = plan_cell(gripper, views, cell_config)
+            best = plan.grasps[0] if plan.grasps else None
+        else:
+            cloud = np.concatenate([np.asarray(m.vertices) for m in meshes])
+            for m in sorted(meshes, key=lambda m: -float(m.bounds[1, 2])):
+                plan = plan_on_table(gripper, object_from_mesh(m), (0.0, 0.0, 1.0, 0.0),
+                                     cell_config)
+                if plan.grasps:
+                    best = plan.grasps[0]
+                    break
+    except ObjectFormatError as exc:  # e.g. no part seen above the table
+        return None, None, cloud, time.perf_counter() - t0, f"no grasp planned: {exc}"
+    seconds = time.perf_counter() - t0
+    if best is None:
+        return None, None, cloud, seconds, "no grasp planned"
+    pl = best.placement
+    record = {
+        "pose": best.gripper2object.tolist(), "pregrasp_pose": pl.pregrasp.tolist(),
+        "joints": [float(x) for x in best.joints],
+        "open_joints": [float(x) for x in pl.open_joints],
+        "approach": [float(x) for x in pl.approach], "segment": int(pl.segment),
+        "hold_force_n": float(best.hold_force) if math.isfinite(best.hold_force) else None,
+        "in_unseen": bool(pl.in_unseen),
+    }
+    return (ExecGrasp(best.gripper2object, np.asarray(best.joints, dtype=np.float64),
+                      pl.pregrasp, pl.open_joints), record, cloud, seconds, None)
+
+
+def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *,
+         views: int = 1, seed: int = 0, planner: str = "cell",
+         config: PickConfig | None = None, cell_config: CellConfig | None = None,
+         sim_config: SimConfig | None = None, cell_sim: CellSimConfig | None = None,
+         cache: bool | str = True, progress: Progress | None = None) -> PickReport:
+    """Drop ``parts`` on the table and pick them one after another (module docstring).
+
+    Parameters
+    ----------
+    parts : sequence of (mesh path or Trimesh, scale)
+    gripper : Gripper, ``*.gripper.toml`` path or built-in name
+    views : 1 or 2
+        Cameras (overrides ``config.views``).
+    seed : int
+        Seed of the drop, the depth noise and the planner.
+    planner : {"cell", "mesh"}
+        Plan on the views (the robot's situation) or on the true meshes.
+    config, cell_config, sim_config, cell_sim : optional settings
+        ``cell_config`` defaults to :class:`isfgrasp.cell.CellConfig` with the table
+        given (``z = 0``) and the planner seeded with ``seed``.
+    cache : bool or path
+        Decomposition cache.
+    progress : callable, optional
+        Called with each :class:`PickAttempt`.
+
+    Raises
+    ------
+    InputError
+        Bad parts, gripper or settings.
+    MissingExtraError
+        If mujoco, coacd or embreex is missing.
+    """
+    from ..cell import CellConfig
+    from ..planner import PlanConfig
+    from .simulate import resolve_gripper
+
+    t_start = time.perf_counter()
+    if planner not in ("cell", "mesh"):
+        raise InputError(f"planner must be 'cell' or 'mesh', got {planner!r}.")
+    cfg = dataclasses.replace(config or PickConfig(), views=views).validate()
+    g, _ = resolve_gripper(gripper)
+    meshes, names = load_parts(parts)
+    scfg = (sim_config or SimConfig()).validate()
+    ccfg = cell_config or CellConfig(plan=PlanConfig(seed=seed), table=(0.0, 0.0, 1.0, 0.0))
+    cm = build_cell_model(g, meshes, config=scfg, seed=0, cache=cache)
+    sim = CellSim(cm, scfg, cell_sim)
+    notes: list[str] = []
+    try:
+        rng = np.random.default_rng(seed)
+        for i, T in enumerate(_drop_poses(meshes, cfg, rng)):
+            sim.set_part_pose(i, T)
+        settle = [sim.settle()]
+        limit = cfg.max_attempts or 2 * len(meshes)
+        attempts: list[PickAttempt] = []
+        for k in range(1, limit + 1):
+            on = tuple(int(i) for i in np.flatnonzero(sim.active))
+            if not on:
+                break
+            poses = {i: sim.part_pose(i) for i in on}
+            off = [i for i in on if abs(poses[i][0, 3]) > TABLE_SIZE / 2
+                   or abs(poses[i][1, 3]) > TABLE_SIZE / 2]
+            if off:
+                notes.append(f"attempt {k}: part(s) {off} left the table")
+            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg, planner, seed + k)
+            if grasp is None:
+                attempt = PickAttempt(k, on, "no_grasp", why, None, plan_s, None, None,
+                                      _thin(cloud), poses)
+            else:
+                result = sim.execute(grasp)
+                if result.picked is not None:
+                    sim.remove_part(result.picked)
+                attempt = PickAttempt(k, on, result.kind, result.reason, result.picked, plan_s,
+                                      record, result, _thin(cloud), poses)
+                settle.append(sim.settle())
+            attempts.append(attempt)
+            if progress is not None:
+                progress(attempt)
+    finally:
+        sim.restore_model()
+    parts_info = tuple({"name": n, "scale": float(s), "mass_kg": float(m)}
+                       for n, (_, s), m in zip(names, parts, cm.part_mass, strict=True))
+    cleared = sum(a.picked is not None for a in attempts)
+    return PickReport(parts_info, tuple(attempts), cleared, g.name, cfg, planner, seed,
+                      tuple(settle), time.perf_counter() - t_start, tuple(notes))
+
+
+def _thin(points: Array, n: int = 20000) -> Array:
+    if len(points) <= n:
+        return points
+    idx = np.random.default_rng(0).choice(len(points), n, replace=False)
+    return points[np.sort(idx)]
+
+
+def pick_dict(report: PickReport) -> dict[str, Any]:
+    """The report as the ``isfgrasp.pickreport/1`` JSON document."""
+
+    def num(x: float | None) -> float | None:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    attempts = []
+    for a in report.attempts:
+        r = a.result
+        attempts.append({
+            "attempt": a.attempt, "on_table": list(a.on_table), "success": a.kind == "ok",
+            "kind": a.kind, "reason": a.reason, "picked": a.picked,
+            "planning_s": a.planning_s, "grasp": a.grasp,
+            "lifted": None if r is None else list(r.lifted),
+            "touched": None if r is None else list(r.touched),
+            "moved_before_contact_mm": None if r is None else num(r.moved_before_contact[0]),
+            "moved_before_contact_deg": None if r is None else num(r.moved_before_contact[1]),
+            "slip_mm": None if r is None else num(r.slip_mm),
+            "slip_deg": None if r is None else num(r.slip_deg),
+            "sim_time_s": None if r is None else r.sim_time_s,
+            "part_poses": {str(i): T.tolist() for i, T in a.part_poses.items()},
+        })
+    n = report.n_parts
+    plan_times = [a.planning_s for a in report.attempts]
+    return {
+        "format": "isfgrasp.pickreport/1",
+        "gripper": report.gripper_name, "planner": report.planner, "seed": report.seed,
+        "config": dataclasses.asdict(report.config), "parts": list(report.parts),
+        "summary": {"parts": n, "cleared": report.cleared, "attempts": len(report.attempts),
+                    "cleared_fraction": report.cleared / n if n else 0.0,
+                    "attempts_per_cleared_part": (len(report.attempts) / report.cleared
+                                                  if report.cleared else None),
+                    "median_planning_s": float(np.median(plan_times)) if plan_times else None},
+        "timing": {"total_s": report.total_s, "settle_simulated_s": list(report.settle_s)},
+        "notes": list(report.notes), "attempts": attempts,
+    }

@@ -1,0 +1,262 @@
+"""The robot cell in MuJoCo (``isfgrasp.sim.cell``, ``posed``, ``pick``): parts resting on a
+table, grasps executed from a pre-grasp, sequential picking.
+
+Truth used: a 20 x 40 x 30 mm box (x, y, z) lying on its 20 x 40 face rests with its centre
+15 mm above the table; the built-in ``flat`` jaw (pads 30 mm below the palm along its
+approach axis, ``finger_joint`` = half the jaw width) holds it from above with the palm at
+15 + 30 = 45 mm and ``finger_joint`` 10.25 mm (0.25 mm clearance per finger); its
+fingertips then reach 5 mm above the table, so a palm 20 mm lower drives them 15 mm
+through it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from isfgrasp.errors import InputError
+from isfgrasp.frames import invert_pose, make_pose
+
+mujoco = pytest.importorskip("mujoco")
+
+from isfgrasp.builtin import builtin_gripper_path  # noqa: E402
+from isfgrasp.gripper import Gripper, load_gripper  # noqa: E402
+from isfgrasp.sim.cell import (  # noqa: E402
+    CellModel,
+    CellSim,
+    ExecGrasp,
+    build_cell_model,
+    check_pose,
+    pose_change,
+    table_frame,
+)
+
+BOX = (0.020, 0.040, 0.030)
+DOWN = np.diag([1.0, -1.0, -1.0])  # gripper approach (+z of the base) pointing down
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("cell-cache") / "coacd"
+
+
+@pytest.fixture(scope="module")
+def flat(cache: Path) -> Gripper:
+    return load_gripper(builtin_gripper_path("flat", cache_dir=cache.parent / "grippers"))
+
+
+def box() -> trimesh.Trimesh:
+    return trimesh.creation.box(BOX)
+
+
+@pytest.fixture(scope="module")
+def two_boxes(flat: Gripper, cache: Path) -> CellModel:
+    return build_cell_model(flat, [box(), box()], cache=str(cache))
+
+
+def top_grasp(x: float = 0.0, palm_z: float = 0.045, q: float = 0.01025,
+              pregrasp: float = 0.05) -> ExecGrasp:
+    T = make_pose(DOWN, [x, 0.0, palm_z])
+    pre = make_pose(DOWN, [x, 0.0, palm_z + pregrasp])
+    return ExecGrasp(T, np.array([q]), pre, np.array([q + 0.003]))
+
+
+def resting(x: float) -> np.ndarray:
+    return make_pose(translation=[x, 0.0, BOX[2] / 2])
+
+
+def fresh(cm: CellModel, *poses: np.ndarray) -> CellSim:
+    sim = CellSim(cm)
+    for i, T in enumerate(poses):
+        sim.set_part_pose(i, T)
+    for i in range(len(poses), len(cm.part_body)):
+        sim.remove_part(i)
+    return sim
+
+
+def test_table_frame_maps_the_plane_to_z0() -> None:
+    n = np.array([0.0, -math.sin(math.radians(20)), math.cos(math.radians(20))])
+    p0 = np.array([0.1, 0.2, 0.3])
+    plane = np.r_[n, -n @ p0]
+    W2T = table_frame(plane)
+    on = p0 + 0.05 * np.cross(n, [1.0, 0.0, 0.0])  # another point of the plane
+    for p in (p0, on):
+        assert abs((W2T @ np.r_[p, 1.0])[2]) < 1e-12
+    assert np.allclose(W2T[:3, :3] @ n, [0.0, 0.0, 1.0])
+    assert abs((W2T @ np.r_[p0 + 0.01 * n, 1.0])[2] - 0.01) < 1e-12
+
+
+def test_bad_poses_and_planes_name_the_field() -> None:
+    from isfgrasp.sim.cell import check_plane
+
+    with pytest.raises(InputError, match="pose.json: pose: .*not rigid"):
+        check_pose(np.diag([2.0, 1.0, 1.0, 1.0]), path="pose.json")
+    with pytest.raises(InputError, match="non-finite"):
+        check_pose([[math.nan, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    with pytest.raises(InputError, match="4 rows of 4"):
+        check_pose([[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    with pytest.raises(InputError, match="scene.table: .*unit length"):
+        check_plane([0.0, 0.0, 2.0, 0.0])
+
+
+def test_a_resting_part_stays_and_a_tilted_one_is_reported(two_boxes: CellModel) -> None:
+    sim = fresh(two_boxes, resting(0.0))
+    _, mm, deg = sim.rest_check()
+    assert mm < 1.0 and deg < 2.0
+    assert pose_change(sim.part_pose(0), resting(0.0))[0] < 1.0
+    tilted = make_pose(trimesh.transformations.rotation_matrix(math.radians(30), [1, 0, 0])[:3, :3],
+                       [0.0, 0.0, 0.03])  # on an edge: it falls over
+    sim = fresh(two_boxes, tilted)
+    _, mm, deg = sim.rest_check()
+    assert deg > 2.0
+
+
+def test_a_top_grasp_lifts_the_box_10_cm(two_boxes: CellModel) -> None:
+    sim = fresh(two_boxes, resting(0.0))
+    r = sim.execute(top_grasp())
+    assert r.success and r.kind == "ok" and r.picked == 0 and r.lifted == (0,), r
+    assert abs(sim.part_pose(0)[2, 3] - (BOX[2] / 2 + 0.10)) < 0.005  # came up 10 cm
+    assert r.moved_before_contact[0] < 1.0 and r.slip_mm < 1.0
+
+
+def test_a_grasp_through_the_table_is_a_collision_on_approach(two_boxes: CellModel) -> None:
+    sim = fresh(two_boxes, resting(0.0))
+    r = sim.execute(top_grasp(palm_z=0.025))
+    assert not r.success and r.kind == "approach_collision" and "table" in r.reason
+    assert pose_change(sim.part_pose(0), resting(0.0))[0] < 1.0  # stopped before pushing
+
+
+def test_a_grasp_above_the_part_closes_on_nothing(two_boxes: CellModel) -> None:
+    sim = fresh(two_boxes, resting(0.0))
+    r = sim.execute(top_grasp(palm_z=0.075))  # pads 0-16 mm above the box's top
+    assert r.kind == "closed_on_nothing" and r.picked is None
+
+
+def test_pushing_a_part_on_the_way_in_is_reported(two_boxes: CellModel) -> None:
+    # the hand comes in sideways at the box's height: a finger pushes the box along x
+    sim = fresh(two_boxes, resting(0.0))
+    g = top_grasp()
+    side = make_pose(DOWN, [-0.06, 0.0, 0.045])
+    r = sim.execute(ExecGrasp(g.gripper2table, g.joints, side, g.open_joints))
+    assert r.kind == "approach_collision" and "part 0 moved" in r.reason, r
+    assert 1.0 < r.moved_before_contact[0] < 10.0  # stopped as soon as it moved 1 mm
+
+
+def test_a_pregrasp_inside_a_neighbour_is_a_collision(two_boxes: CellModel) -> None:
+    sim = fresh(two_boxes, resting(0.0), resting(0.06))
+    g = top_grasp()
+    turned = DOWN @ trimesh.transformations.rotation_matrix(math.pi / 2, [0, 0, 1])[:3, :3]
+    inside = make_pose(turned, [0.06, 0.0, 0.045])  # the fingers in the other box
+    r = sim.execute(ExecGrasp(g.gripper2table, g.joints, inside, g.open_joints))
+    assert r.kind == "pregrasp_collision" and "part 1" in r.reason, r
+
+
+def test_two_thin_boxes_side_by_side_come_up_together(flat: Gripper, cache: Path) -> None:
+    thin = trimesh.creation.box([0.010, 0.040, 0.030])  # two of them span 20.2 mm
+    cm = build_cell_model(flat, [thin, thin], cache=str(cache))
+    sim = fresh(cm, resting(-0.0051), resting(0.0051))
+    r = sim.execute(top_grasp(q=0.01035))
+    assert r.kind == "lifted_several" and set(r.lifted) == {0, 1}, r
+    assert r.reason.startswith("lifted 2 parts")
+
+
+# --------------------------------------------------- simulate grasps.json --object-pose
+
+
+def tilted_table() -> tuple[np.ndarray, np.ndarray]:
+    """``(plane, table2world)``: a table tilted 20 degrees about x through (0.1, 0.2, 0.3),
+    its own frame built here (not by table_frame)."""
+    R = trimesh.transformations.rotation_matrix(math.radians(20), [1, 0, 0])[:3, :3]
+    R = R @ trimesh.transformations.rotation_matrix(0.7, [0, 0, 1])[:3, :3]
+    T2W = make_pose(R, [0.1, 0.2, 0.3])
+    n = R[:, 2]
+    return np.r_[n, -n @ T2W[:3, 3]], T2W
+
+
+def cell_doc(flat: Gripper, mesh_path: Path, plane: np.ndarray, T2W: np.ndarray,
+             grasps: list[ExecGrasp]) -> dict:
+    entries = []
+    for k, g in enumerate(grasps):
+        pose, pre = T2W @ g.gripper2table, T2W @ g.pregrasp2table
+        a = pose[:3, 3] - pre[:3, 3]
+        entries.append({"rank": k + 1, "pose": pose.tolist(), "pregrasp_pose": pre.tolist(),
+                        "joints": {"finger_joint": float(g.joints[0])},
+                        "open_joints": {"finger_joint": float(g.open_joints[0])},
+                        "approach": (a / np.linalg.norm(a)).tolist()})
+    return {"format": "isfgrasp.grasps/1", "object": {"path": str(mesh_path), "scale": 1.0},
+            "gripper": {"name": flat.name, "path": str(flat.path), "builtin": None},
+            "scene": {"table": plane.tolist()}, "grasps": entries}
+
+
+def test_simulate_on_the_files_table_at_the_object_pose(flat: Gripper, cache: Path,
+                                                       tmp_path: Path) -> None:
+    from isfgrasp.sim import simulate_grasps
+
+    mesh_path = tmp_path / "box.stl"
+    box().export(mesh_path)
+    plane, T2W = tilted_table()
+    doc = cell_doc(flat, mesh_path, plane, T2W, [top_grasp(), top_grasp(palm_z=0.025)])
+    grasps = tmp_path / "grasps.json"
+    grasps.write_text(json.dumps(doc))
+    pose = tmp_path / "pose.json"
+    pose.write_text(json.dumps((T2W @ resting(0.0)).tolist()))
+    report = simulate_grasps(grasps, object_pose=pose, cache=str(cache))
+    ok, low = report.grasps
+    assert ok.success, ok.lift
+    assert not low.success and "collision on approach" in low.lift.reason
+    # the part floats 5 mm above the table: it drops before the hand comes
+    pose.write_text(json.dumps((T2W @ resting(0.0) @ make_pose(translation=[0, 0, 0.005])
+                                ).tolist()))
+    moved = simulate_grasps(grasps, object_pose=pose, cache=str(cache), top=1).grasps[0]
+    assert not moved.success and moved.lift.reason.startswith("moved before contact")
+    # the object frame as the planned pose: the hand in the object frame
+    assert np.allclose(ok.planned_pose, invert_pose(resting(0.0)) @ top_grasp().gripper2table)
+
+
+def test_bad_object_pose_file_exits_2(flat: Gripper, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from isfgrasp.cli import main
+
+    mesh_path = tmp_path / "box.stl"
+    box().export(mesh_path)
+    plane, T2W = tilted_table()
+    grasps = tmp_path / "grasps.json"
+    grasps.write_text(json.dumps(cell_doc(flat, mesh_path, plane, T2W, [top_grasp()])))
+    pose = tmp_path / "pose.json"
+    pose.write_text(json.dumps((2.0 * np.eye(4)).tolist()))
+    out = tmp_path / "report.json"
+    assert main(["simulate", str(grasps), "--object-pose", str(pose), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "pose.json" in err and "not rigid" in err and not out.exists()
+    pose.write_text("[[1, 0, 0, 0], [0, 1, 0, 0]]")
+    assert main(["simulate", str(grasps), "--object-pose", str(pose), "-o", str(out)]) == 2
+    assert "4 rows of 4" in capsys.readouterr().err
+    doc = json.loads(grasps.read_text())
+    doc["scene"]["table"] = [0.0, 0.0, 0.5, 0.0]
+    grasps.write_text(json.dumps(doc))
+    pose.write_text(json.dumps(np.eye(4).tolist()))
+    assert main(["simulate", str(grasps), "--object-pose", str(pose), "-o", str(out)]) == 2
+    assert "scene.table" in capsys.readouterr().err
+
+
+def test_simulate_table_reports_a_part_that_falls_over(flat: Gripper, cache: Path,
+                                                      tmp_path: Path) -> None:
+    from isfgrasp.sim import simulate_grasps
+
+    mesh = box()  # file orientation on an edge: it falls over on the table
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(math.radians(30), [1, 0, 0]))
+    path = tmp_path / "edge.stl"
+    mesh.export(path)
+    doc = {"format": "isfgrasp.grasps/1", "object": {"path": str(path), "scale": 1.0},
+           "gripper": {"name": flat.name, "path": str(flat.path), "builtin": None},
+           "grasps": [{"rank": 1, "pose": make_pose(DOWN, [0, 0, 0.05]).tolist(),
+                       "joints": {"finger_joint": 0.0125}}]}
+    report = simulate_grasps(doc, table=True, cache=str(cache), margin=False)
+    (g,) = report.grasps
+    assert not g.success and g.lift.reason.startswith("moved before contact")
+    assert any("file orientation" in n for n in report.notes)
