@@ -143,7 +143,7 @@ def test_pushing_a_part_on_the_way_in_is_reported(two_boxes: CellModel) -> None:
     g = top_grasp()
     side = make_pose(DOWN, [-0.06, 0.0, 0.045])
     r = sim.execute(ExecGrasp(g.gripper2table, g.joints, side, g.open_joints))
-    assert r.kind == "approach_collision" and "part 0 moved" in r.reason, r
+    assert r.kind == "approach_collision" and "pushed part 0" in r.reason, r
     assert 1.0 < r.moved_before_contact[0] < 10.0  # stopped as soon as it moved 1 mm
 
 
@@ -260,3 +260,78 @@ def test_simulate_table_reports_a_part_that_falls_over(flat: Gripper, cache: Pat
     (g,) = report.grasps
     assert not g.success and g.lift.reason.startswith("moved before contact")
     assert any("file orientation" in n for n in report.notes)
+
+
+# ------------------------------------------------------------------ sequential picking
+
+KINDS = {"ok", "no_grasp", "pregrasp_collision", "approach_collision", "moved_before_contact",
+         "closed_on_nothing", "slipped", "lifted_several", "simulator"}
+
+
+def pick_parts() -> list[trimesh.Trimesh]:
+    """Near-cubes: every resting pose is 20-26 mm tall and 20-26 mm wide (a 10-30 mm jaw)."""
+    return [trimesh.creation.box([0.022, 0.024, 0.026]),
+            trimesh.creation.box([0.020, 0.025, 0.023]),
+            trimesh.creation.cylinder(radius=0.011, height=0.024, sections=10)]
+
+
+def test_a_small_pick_run(flat: Gripper, cache: Path) -> None:
+    from isfgrasp.cell import CellConfig
+    from isfgrasp.planner import PlanConfig
+    from isfgrasp.sim.pick import PickAttempt, PickConfig, pick, pick_dict
+
+    parts = pick_parts()
+    report = pick([(p, 1.0) for p in parts], flat, views=1, seed=0, cache=str(cache),
+                  config=PickConfig(width=320, height=240),
+                  cell_config=CellConfig(plan=PlanConfig(samples=30, seed=0),
+                                         table=(0.0, 0.0, 1.0, 0.0)))
+    attempts = report.attempts
+    assert 1 <= len(attempts) <= 6 and report.n_parts == 3
+    picked = [a.picked for a in attempts if a.picked is not None]
+    assert report.cleared == len(picked) == len(set(picked)) >= 1
+    on = {0, 1, 2}
+    for a in attempts:
+        assert set(a.on_table) == on and a.kind in KINDS and (a.kind == "ok") == (a.picked
+                                                                               is not None)
+        assert a.kind == "ok" or a.reason
+        if a.picked is not None:
+            # the part that came up is the one the plan grasped: of the parts on the table
+            # (boxes at their poses before the attempt), the planned contact centre lies
+            # nearest to it, within half a pad's height (8 mm)
+            T = np.asarray(a.grasp["pose"])
+            c = T[:3, :3] @ flat.contact_center(np.asarray(a.grasp["joints"])) + T[:3, 3]
+
+            def gap(i: int, c: np.ndarray = c, a: PickAttempt = a) -> float:
+                local = (invert_pose(a.part_poses[i]) @ np.r_[c, 1.0])[:3]
+                lo, hi = parts[i].bounds
+                return float(np.linalg.norm(local - np.clip(local, lo, hi)))
+
+            gaps = {i: gap(i) for i in a.on_table}
+            assert min(gaps, key=gaps.__getitem__) == a.picked and gaps[a.picked] < 0.008
+            on.discard(a.picked)
+    if report.cleared < 3:
+        assert len(attempts) == 6  # it stops only when the table is clear or at 2 N
+    doc = json.loads(json.dumps(pick_dict(report), allow_nan=False))
+    assert doc["summary"]["cleared"] == report.cleared
+    assert len(doc["attempts"]) == len(attempts)
+
+
+def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,
+                  monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from isfgrasp.cli import main
+
+    monkeypatch.setenv("ISFGRASP_CACHE", str(cache.parent))
+    part = tmp_path / "cube.stl"
+    pick_parts()[0].apply_scale(1000.0).export(part)  # millimetres
+    out, png = tmp_path / "pick.json", tmp_path / "pick.png"
+    assert main(["pick", str(part), "--gripper", str(flat.path), "--scale", "0.001",
+                 "--samples", "30", "--max-attempts", "1", "-o", str(out),
+                 "--image", str(png)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "isfgrasp.pickreport/1" and len(doc["attempts"]) == 1
+    assert abs(doc["parts"][0]["mass_kg"] - 1000 * 0.022 * 0.024 * 0.026) < 1e-6
+    assert png.read_bytes().startswith(b"\x89PNG")
+    assert "of 1 parts in 1 attempts" in capsys.readouterr().err
+    assert main(["pick", str(tmp_path / "none.stl"), "--gripper", "flat", "-o",
+                 str(tmp_path / "none.json")]) == 2
+    assert not (tmp_path / "none.json").exists()

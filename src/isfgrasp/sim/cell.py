@@ -14,8 +14,9 @@ and :class:`~isfgrasp.sim.config.SimConfig`:
 2. **Approach.** The hand moves straight from the pre-grasp to the grasp pose
    (minimum-jerk, ``approach_speed`` on average), its servos holding the open joints,
    then dwells ``dwell_time``. Touching the table deeper than ``penetration_tol``, or
-   moving any part more than ``max_rest_mm`` / ``max_rest_deg`` (1 mm, 2 degrees) from
-   where it rested, is a *collision on approach*.
+   pushing a part more than ``max_rest_mm`` / ``max_rest_deg`` (1 mm, 2 degrees) from
+   where it rested, is a *collision on approach*; a part that moves that much without
+   the hand touching it was not at rest (*moved before contact*).
 3. **Close** under the force limit of :mod:`isfgrasp.sim.trial` (servos ``overshoot``
    past the planned joints, force ``F`` per finger). No finger touching a part after
    closing: *closed on nothing*.
@@ -90,7 +91,7 @@ class CellSimConfig:
         Longest settling of dropped parts (3.0).
     still_speed : float, m/s
         Parts are settled once every part's speed (and its angular speed times 1 cm)
-        stays below this for 0.1 s (0.002).
+        stays below this for 0.2 s (0.0005).
     """
 
     approach_speed: float = 0.1
@@ -99,7 +100,7 @@ class CellSimConfig:
     max_rest_mm: float = 1.0
     max_rest_deg: float = 2.0
     settle_time_max: float = 3.0
-    still_speed: float = 0.002
+    still_speed: float = 0.0005
 
     def validate(self) -> CellSimConfig:
         """Check every value is finite and positive; return ``self``."""
@@ -328,7 +329,8 @@ class ExecResult:
         ``"closed on nothing"``, ``"slipped: ..."``, ``"lifted N parts"``, ...
     kind : str
         Short failure class: ``ok``, ``pregrasp_collision``, ``approach_collision``,
-        ``closed_on_nothing``, ``slipped``, ``lifted_several``, ``simulator``.
+        ``moved_before_contact``, ``closed_on_nothing``, ``slipped``, ``lifted_several``,
+        ``simulator``.
     picked : int or None
         Index of the part that came up.
     lifted : tuple of int
@@ -449,7 +451,7 @@ class CellSim:
         self.park()
         limit = self.cell.settle_time_max if max_time is None else max_time
         dt = cm.model.opt.timestep
-        need = max(1, int(round(0.1 / dt)))
+        need = max(1, int(round(0.2 / dt)))
         still, t0 = 0, d.time
         while d.time - t0 < limit:
             self.step()
@@ -547,6 +549,7 @@ class CellSim:
         dt = m.opt.timestep
         check = max(1, int(round(0.005 / dt)))
         moved: tuple[float, float] = (0.0, 0.0)
+        pushed: set[int] = set()  # parts the hand touched on the way
         if grasp.pregrasp2table is not None:
             goal = setup.gripper2world
             dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
@@ -560,7 +563,8 @@ class CellSim:
                 self.step()
                 if k % check and k != n + n_dwell:
                     continue
-                _, _, table_pen = self.contacts()
+                touch, _, table_pen = self.contacts()
+                pushed |= set(touch)
                 if table_pen > cfg.penetration_tol:
                     return out("approach_collision", "collision on approach: the hand hit the "
                                f"table ({table_pen * 1e3:.1f} mm deep, "
@@ -568,9 +572,14 @@ class CellSim:
                 i, mm, deg = self._most_moved(rest)
                 moved = (mm, deg)
                 if mm > cell.max_rest_mm or deg > cell.max_rest_deg:
-                    return out("approach_collision", f"collision on approach: part {i} moved "
-                               f"{mm:.1f} mm / {deg:.1f} deg before the fingers closed "
-                               f"({(1.0 - s) * dist * 1e3:.0f} mm before the grasp pose)",
+                    at = f"{(1.0 - s) * dist * 1e3:.0f} mm before the grasp pose"
+                    if i in pushed:
+                        return out("approach_collision", f"collision on approach: the hand "
+                                   f"pushed part {i} by {mm:.1f} mm / {deg:.1f} deg before the "
+                                   f"fingers closed ({at})", moved_before_contact=moved)
+                    return out("moved_before_contact", f"moved before contact: part {i} moved "
+                               f"{mm:.1f} mm / {deg:.1f} deg on the table before the hand "
+                               f"touched it ({at}): it was not at rest",
                                moved_before_contact=moved)
 
         # close

@@ -17,9 +17,10 @@ them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clea
 
 The world frame of views, plans and the report is the table frame (table ``z = 0``,
 ``+z`` up). A miss is reported with its kind: ``no_grasp`` (nothing planned),
-``pregrasp_collision``, ``approach_collision`` (the hand hit the table, or a part moved
-more than 1 mm / 2 degrees before the fingers closed), ``closed_on_nothing``,
-``slipped``, ``lifted_several``, ``simulator``.
+``pregrasp_collision``, ``approach_collision`` (the hand hit the table, or pushed a part
+more than 1 mm / 2 degrees before the fingers closed), ``moved_before_contact`` (a part
+moved that much untouched: it was not at rest), ``closed_on_nothing``, ``slipped``,
+``lifted_several``, ``simulator``.
 """
 
 from __future__ import annotations

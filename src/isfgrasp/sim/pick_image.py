@@ -46,6 +46,9 @@ PANEL_INCHES = (4.0, 4.0)
 _OK_RGB = (0.0, 0.45, 0.15)
 _MISS_RGB = (0.75, 0.0, 0.0)
 _TABLE_RGB = (0.62, 0.62, 0.62)
+_ABOVE = 3.0
+"""Points higher than this above the table (mm, six times the depth noise) are drawn as
+parts."""
 
 
 def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
@@ -55,7 +58,7 @@ def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
     ax.set_title(f"attempt {a.attempt}: {what}\nplanning {a.planning_s:.2f} s",
                  fontsize=8.5, pad=8, color=_OK_RGB if ok else _MISS_RGB)
     cloud = np.asarray(a.cloud, dtype=np.float64) * 1e3
-    parts = cloud[cloud[:, 2] > 1.5] if len(cloud) else cloud
+    parts = cloud[cloud[:, 2] > _ABOVE] if len(cloud) else cloud
     drawn: list[Drawable] = []
     if a.grasp is not None:
         T = np.asarray(a.grasp["pose"], dtype=np.float64)
@@ -77,14 +80,14 @@ def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
     hi = hi + 10.0
     inside = np.all((cloud >= lo) & (cloud <= hi), axis=1) if len(cloud) else np.zeros(0, bool)
     shown = cloud[inside]
-    table = shown[shown[:, 2] <= 1.5]
+    table = shown[shown[:, 2] <= _ABOVE]
     set_box(ax, lo, hi, view)
     draw_triangles(ax, drawn, view, None)
     if len(table):
         t = table[:: max(1, len(table) // 2500)]
         ax.scatter(t[:, 0], t[:, 1], t[:, 2], s=0.8, color=_TABLE_RGB, alpha=0.5,
                    depthshade=False, linewidths=0)
-    top = shown[shown[:, 2] > 1.5]
+    top = shown[shown[:, 2] > _ABOVE]
     if len(top):
         t = top[:: max(1, len(top) // 6000)]
         ax.scatter(t[:, 0], t[:, 1], t[:, 2], s=1.5, color=CLOUD_RGB, alpha=0.85,
