@@ -43,7 +43,7 @@ from ..frames import invert_pose, is_rotation, make_pose
 from ..hold import mass_properties
 from ._deps import require_mujoco
 from .config import SimConfig
-from .decomposition import ConvexDecomposition, decompose
+from .decomposition import DEFAULT_THRESHOLDS, ConvexDecomposition, decompose
 from .mjcf import (
     HandModel,
     add_free_body,
@@ -221,7 +221,8 @@ def build_cell_model(gripper: Gripper, parts: Sequence[trimesh.Trimesh], *,
                      config: SimConfig | None = None,
                      regions: Sequence[ArrayLike | None] | None = None,
                      frees: Sequence[ArrayLike | None] | None = None,
-                     seed: int = 0, cache: bool | str = True) -> CellModel:
+                     seed: int = 0, cache: bool | str = True,
+                     whole: tuple[float, ...] = (0.05,)) -> CellModel:
     """Decompose the hand and the parts and compile the cell's model.
 
     Parameters
@@ -236,6 +237,10 @@ def build_cell_model(gripper: Gripper, parts: Sequence[trimesh.Trimesh], *,
         CoACD's seed.
     cache : bool or path
         Decomposition cache.
+    whole : tuple of float
+        CoACD thresholds tried for a part without a region (decomposed as a whole, not
+        shelled; a convex part stays its hull): one coarse pass, as a clutter of many
+        parts would otherwise take minutes each; the fill is in ``decompositions``.
 
     Raises
     ------
@@ -264,7 +269,8 @@ def build_cell_model(gripper: Gripper, parts: Sequence[trimesh.Trimesh], *,
         region = None if regions is None else regions[i]
         free = None if frees is None else frees[i]
         dec = decompose(mesh, region_points=region, free_points=free, seed=seed, cache=cache,
-                        max_fill=cfg.max_fill)
+                        max_fill=cfg.max_fill,
+                        thresholds=DEFAULT_THRESHOLDS if region is not None else whole)
         decs[f"part{i}"] = dec
         m, com, inertia = mass_properties(mesh, cfg.density, cfg.object_mass)
         body = add_free_body(world, f"isf_part{i}", m, com, inertia,

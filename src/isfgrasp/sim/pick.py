@@ -190,8 +190,8 @@ class PickReport:
 
 
 def load_parts(parts: Sequence[PartSpec]) -> tuple[list[trimesh.Trimesh], list[str]]:
-    """Meshes in metres (centred on their centre of mass) and names from ``(mesh or path,
-    scale)`` pairs.
+    """Meshes in metres (their files' frames, so cached decompositions are found) and names
+    from ``(mesh or path, scale)`` pairs.
 
     Raises
     ------
@@ -212,10 +212,7 @@ def load_parts(parts: Sequence[PartSpec]) -> tuple[list[trimesh.Trimesh], list[s
             raise InputError("a part must be a mesh, this file is a point cloud.",
                              path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
                              fix="pass the part's mesh (STL, OBJ, PLY with faces, ...)")
-        mesh = obj.mesh.copy()
-        centre = mesh.center_mass if mesh.is_watertight else mesh.centroid
-        mesh.apply_translation(-np.asarray(centre))
-        meshes.append(mesh)
+        meshes.append(obj.mesh)
         names.append(name)
     if not meshes:
         raise InputError("pick needs at least one part.", field="PART",
@@ -257,10 +254,12 @@ def _drop_poses(meshes: Sequence[trimesh.Trimesh], config: PickConfig,
     rotations = random_rotations(rng, len(meshes))
     poses, z = [], 0.0
     for mesh, R in zip(meshes, rotations, strict=True):
-        r = float(np.linalg.norm(np.asarray(mesh.vertices), axis=1).max())
+        c = np.asarray(mesh.bounds, dtype=np.float64).mean(axis=0)
+        r = float(np.linalg.norm(np.asarray(mesh.vertices) - c, axis=1).max())
         z += r + config.drop_gap
         a, rho = rng.uniform(0.0, 2.0 * math.pi), config.drop_radius * math.sqrt(rng.random())
-        poses.append(make_pose(R, [rho * math.cos(a), rho * math.sin(a), z]))
+        p = np.array([rho * math.cos(a), rho * math.sin(a), z])
+        poses.append(make_pose(R, p - R @ c))  # the bounding box's centre at p
         z += r
     return poses
 
@@ -367,7 +366,9 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
     ccfg = cell_config or CellConfig(plan=PlanConfig(seed=seed), table=(0.0, 0.0, 1.0, 0.0))
     cm = build_cell_model(g, meshes, config=scfg, seed=0, cache=cache)
     sim = CellSim(cm, scfg, cell_sim)
-    notes: list[str] = []
+    notes = [f"convex parts of {names[int(k[4:])]} stick out by {d.fill_m * 1e3:.2f} mm "
+             "(coarse whole-part decomposition)"
+             for k, d in cm.decompositions.items() if k.startswith("part") and not d.passed]
     try:
         rng = np.random.default_rng(seed)
         for i, T in enumerate(_drop_poses(meshes, cfg, rng)):

@@ -1,0 +1,298 @@
+"""Benchmark: the robot cell in MuJoCo -- grasps planned from depth views of parts on a table,
+executed against the true mesh; sequential picking in clutter.
+
+Single parts: every object of ``objects.json`` (its ``scale``) rests on the table in its
+most probable stable pose (``trimesh``'s ``compute_stable_poses``; the part first lies
+still for 0.3 s in MuJoCo, a part that moves more than 1 mm / 2 degrees is reported). For
+each camera azimuth (``--azimuths``, default 0 and 90 degrees) it is rendered by ray
+casting (640 x 480, 60 degree field of view, 0.4 m, 45 degrees elevation, 0.5 mm noise),
+once with one camera and once with a second camera at the opposite azimuth, and planned
+with :func:`isfgrasp.cell.plan_cell` (``groove-y10``, 60 samples, seed 0, the table given).
+Beside them, what the geometry allows: the whole mesh in the same pose planned with
+:func:`isfgrasp.cell.plan_on_table`. The top-1 grasp of each is executed in MuJoCo
+(:mod:`isfgrasp.sim.cell`: pre-grasp, straight approach, close at 10 N, lift 10 cm) on the
+true mesh, its decomposition kept exact near all the top grasps of that part.
+
+Clutter: ``--scenes`` scenes of 3-5 parts drawn (seeded) from the objects, dropped and
+picked with :func:`isfgrasp.sim.pick.pick` with one and with two cameras: parts cleared,
+attempts per cleared part, the failure kinds.
+
+Writes ``benchmarks/results/cell.md`` and ``cell.json`` with the machine's load.
+
+Usage: ``python benchmarks/bench_cell.py [--shared ../shared] [--objects bunny,dragon]
+[--azimuths 0,90] [--samples 60] [--scenes 3] [--skip-single] [--skip-clutter]
+[--clutter-views 1,2] [--out DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from isfgrasp.cell import CellConfig, plan_cell, plan_on_table  # noqa: E402
+from isfgrasp.frames import make_pose  # noqa: E402
+from isfgrasp.gripper import load_gripper  # noqa: E402
+from isfgrasp.io import atomic_write_text  # noqa: E402
+from isfgrasp.objects import load_object, object_from_mesh  # noqa: E402
+from isfgrasp.planner import PlanConfig  # noqa: E402
+from isfgrasp.sim.cell import CellSim, ExecGrasp, build_cell_model  # noqa: E402
+from isfgrasp.sim.pick import PickConfig, pick, pick_dict, render_views  # noqa: E402
+from isfgrasp.sim.simulate import grasp_space  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+
+
+def _clean(x: Any) -> Any:
+    """NaN and infinity as null, numpy values as Python ones (strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _load() -> str:
+    a, b, c = os.getloadavg()
+    return f"{a:.1f} / {b:.1f} / {c:.1f} (1 / 5 / 15 min), {os.cpu_count()} cores"
+
+
+def resting_pose(mesh: Any) -> np.ndarray:
+    """The most probable stable pose, its bounding box centred over the table origin."""
+    transforms, probs = mesh.compute_stable_poses()
+    T = np.asarray(transforms[int(np.argmax(probs))], dtype=np.float64)
+    v = np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]
+    c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    return make_pose(np.eye(3), [-c[0], -c[1], -v[:, 2].min()]) @ T
+
+
+def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
+    t = plan.timing
+    info = {"preprocess_s": t.get("preprocess_s"), "plan_s": t.get("plan_s"),
+            "grasps": len(plan.grasps)}
+    if not plan.grasps:
+        return None, info
+    g = plan.grasps[0]
+    pl = g.placement
+    info["in_unseen"] = bool(pl.in_unseen)
+    return ExecGrasp(g.gripper2object, np.asarray(g.joints, dtype=np.float64), pl.pregrasp,
+                     pl.open_joints), info
+
+
+def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
+           samples: int) -> dict[str, Any]:
+    mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
+    P = resting_pose(mesh)
+    posed = mesh.copy()
+    posed.apply_transform(P)
+    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0))
+    runs: list[dict[str, Any]] = []
+    grasps: list[ExecGrasp | None] = []
+    for az in azimuths:
+        for n in (1, 2):
+            t0 = time.perf_counter()
+            views = render_views([posed], PickConfig(views=n, azimuth_deg=az), seed=0)
+            try:
+                g, info = _top(plan_cell(gripper, views, cfg))
+            except Exception as exc:  # a planner error is a result here
+                g, info = None, {"error": f"{type(exc).__name__}: {exc}"}
+            info.update(mode=f"{n} view{'s' if n > 1 else ''}", azimuth=az,
+                        wall_s=time.perf_counter() - t0, points=sum(len(v.points)
+                                                                   for v in views))
+            runs.append(info)
+            grasps.append(g)
+    t0 = time.perf_counter()
+    g, info = _top(plan_on_table(gripper, object_from_mesh(posed), (0.0, 0.0, 1.0, 0.0), cfg))
+    info.update(mode="mesh", azimuth=None, wall_s=time.perf_counter() - t0)
+    runs.append(info)
+    grasps.append(g)
+
+    # one model per part: exact near every top grasp (object frame)
+    Pinv = np.linalg.inv(P)
+    poses = [Pinv @ g.gripper2table for g in grasps if g is not None]
+    qs = [g.joints for g in grasps if g is not None]
+    t0 = time.perf_counter()
+    region, free = grasp_space(gripper, mesh, poses, qs) if poses else (None, None)
+    cm = build_cell_model(gripper, [mesh], regions=[region], frees=[free])
+    model_s = time.perf_counter() - t0
+    rest = CellSim(cm)
+    rest.set_part_pose(0, P)
+    _, mm, deg = rest.rest_check()
+    for info, g in zip(runs, grasps, strict=True):
+        if g is None:
+            info.update(success=False, kind="no_grasp", reason=info.get("error",
+                                                                        "no grasp planned"))
+            continue
+        sim = CellSim(cm)
+        sim.set_part_pose(0, P)
+        _, m2, d2 = sim.rest_check()
+        if m2 > 1.0 or d2 > 2.0:
+            info.update(success=False, kind="moved_before_contact",
+                        reason=f"the part moved {m2:.1f} mm / {d2:.1f} deg at rest")
+            continue
+        r = sim.execute(g)
+        info.update(success=r.success, kind=r.kind, reason=r.reason, slip_mm=r.slip_mm,
+                    sim_s=r.sim_time_s)
+    d = cm.decompositions["part0"]
+    return {"object": obj["name"], "rest_mm": mm, "rest_deg": deg, "model_s": model_s,
+            "height_mm": float(posed.bounds[1, 2] * 1e3),
+            "footprint_mm": [float(x * 1e3) for x in posed.extents[:2]],
+            "fill_mm": d.fill_m * 1e3, "decomposition": d.method, "runs": runs}
+
+
+def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
+    runs = [r for row in rows for r in row["runs"] if r["mode"] == mode]
+    return sum(bool(r.get("success")) for r in runs), len(runs)
+
+
+def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
+            views: list[int], samples: int) -> list[dict[str, Any]]:
+    rng = np.random.default_rng(0)
+    out = []
+    for s in range(scenes):
+        n = int(rng.integers(3, 6))
+        chosen = [objects[int(i)] for i in rng.choice(len(objects), n, replace=False)]
+        parts = [(shared / "objects" / o["file"], o["scale"]) for o in chosen]
+        for v in views:
+            t0 = time.perf_counter()
+            report = pick(parts, gripper, views=v, seed=s,
+                          cell_config=CellConfig(plan=PlanConfig(samples=samples, seed=s),
+                                                 table=(0.0, 0.0, 1.0, 0.0)))
+            doc = pick_dict(report)
+            doc["scene"] = s
+            doc["views"] = v
+            doc["wall_s"] = time.perf_counter() - t0
+            out.append(doc)
+            print(f"scene {s} ({n} parts), {v} view(s): cleared {report.cleared} in "
+                  f"{len(report.attempts)} attempts", flush=True)
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]], meta: dict[str, Any]
+             ) -> str:
+    lines = ["# The robot cell in MuJoCo", "",
+             f"Machine: {meta['machine']}; load at start {meta['load_start']}, at end "
+             f"{meta['load_end']}. Command: `{meta['command']}`; wall time "
+             f"{meta['total_s']:.0f} s.", "",
+             "Gripper groove-y10, grip force 10 N, friction 0.5; plan_cell with the table "
+             f"given, {meta['samples']} samples, seed 0; each part in its most probable "
+             "stable pose (trimesh compute_stable_poses); cameras 640 x 480, 60 deg, 0.4 m, "
+             "45 deg elevation, 0.5 mm noise, azimuths "
+             f"{', '.join(str(a) for a in meta['azimuths'])} (two views: and the opposite "
+             "azimuth). Top-1 grasp executed: pre-grasp, straight approach, close, lift "
+             "10 cm.", ""]
+    if rows:
+        lines += ["## Single parts: top-1 holds", "", "| | holds | target |", "|---|---|---|"]
+        for mode, target in (("1 view", "80 %"), ("2 views", "90 %"), ("mesh", "-")):
+            ok, n = _rate(rows, mode)
+            lines.append(f"| {mode} | {ok} / {n} ({100 * ok / max(n, 1):.0f} %) | {target} |")
+        lines += ["", "| object | height, footprint mm | rest | " + " | ".join(
+            f"{r['mode']} az {r['azimuth']:g}" if r["azimuth"] is not None else "mesh"
+            for r in rows[0]["runs"]) + " |",
+            "|---" * (3 + len(rows[0]["runs"])) + "|"]
+        for row in rows:
+            cells = []
+            for r in row["runs"]:
+                cells.append("holds" if r.get("success") else (r.get("kind") or "fails"))
+            fp = " x ".join(f"{x:.0f}" for x in row["footprint_mm"])
+            lines.append(f"| {row['object']} | {row['height_mm']:.0f}, {fp} | "
+                         f"{row['rest_mm']:.1f} mm / {row['rest_deg']:.1f} deg | "
+                         + " | ".join(cells) + " |")
+        kinds = Counter(r.get("kind") for row in rows for r in row["runs"]
+                        if not r.get("success"))
+        lines += ["", "Misses by kind: " + ", ".join(f"{k} {v}" for k, v in kinds.most_common())
+                  if kinds else "", ""]
+        plan = [r["preprocess_s"] + r["plan_s"] for row in rows for r in row["runs"]
+                if r.get("plan_s") is not None and r["mode"] != "mesh"]
+        if plan:
+            lines += [f"Planning time per view set (preprocess + plan), median "
+                      f"{float(np.median(plan)):.1f} s (loaded machine, see above).", ""]
+    if scenes:
+        lines += ["## Clutter: sequential picking", "",
+                  "| views | scenes | parts | cleared | attempts | attempts per cleared part "
+                  "| target |", "|---|---|---|---|---|---|---|"]
+        for v in sorted({d["views"] for d in scenes}):
+            ds = [d for d in scenes if d["views"] == v]
+            parts = sum(d["summary"]["parts"] for d in ds)
+            cleared = sum(d["summary"]["cleared"] for d in ds)
+            attempts = sum(d["summary"]["attempts"] for d in ds)
+            lines.append(f"| {v} | {len(ds)} | {parts} | {cleared} "
+                         f"({100 * cleared / max(parts, 1):.0f} %) | {attempts} | "
+                         f"{attempts / cleared if cleared else float('nan'):.2f} | "
+                         ">= 80 %, <= 1.5 |")
+        kinds = Counter(a["kind"] for d in scenes for a in d["attempts"] if not a["success"])
+        lines += ["", "Misses by kind: " + ", ".join(f"{k} {v}" for k, v in kinds.most_common()),
+                  ""]
+        for d in scenes:
+            names = ", ".join(p["name"] for p in d["parts"])
+            lines.append(f"- scene {d['scene']}, {d['views']} view(s) ({names}): cleared "
+                         f"{d['summary']['cleared']} of {d['summary']['parts']} in "
+                         f"{d['summary']['attempts']} attempts")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shared", type=Path, default=HERE.parent.parent / "shared")
+    ap.add_argument("--objects", help="comma-separated names (default: all)")
+    ap.add_argument("--azimuths", default="0,90")
+    ap.add_argument("--samples", type=int, default=60)
+    ap.add_argument("--scenes", type=int, default=3)
+    ap.add_argument("--clutter-views", default="1,2")
+    ap.add_argument("--skip-single", action="store_true")
+    ap.add_argument("--skip-clutter", action="store_true")
+    ap.add_argument("--out", type=Path, default=HERE / "results")
+    args = ap.parse_args()
+    shared = args.shared if args.shared.is_dir() else Path("/work/shared")
+    objects = json.loads((shared / "objects" / "objects.json").read_text())["objects"]
+    if args.objects:
+        wanted = set(args.objects.split(","))
+        objects = [o for o in objects if o["name"] in wanted]
+    gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
+    azimuths = [float(a) for a in args.azimuths.split(",")]
+    meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
+                            "load_start": _load(), "samples": args.samples,
+                            "azimuths": azimuths,
+                            "command": "python benchmarks/bench_cell.py " + " ".join(
+                                a for a in sys.argv[1:])}
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    if not args.skip_single:
+        for obj in objects:
+            row = single(gripper, obj, shared, azimuths, args.samples)
+            rows.append(row)
+            print(obj["name"], [(r["mode"], r.get("kind")) for r in row["runs"]], flush=True)
+    scenes: list[dict[str, Any]] = []
+    if not args.skip_clutter:
+        scenes = clutter(gripper, objects, shared, args.scenes,
+                         [int(v) for v in args.clutter_views.split(",")], args.samples)
+    meta["total_s"] = time.perf_counter() - t0
+    meta["load_end"] = _load()
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "cell.json", json.dumps(
+        _clean({"meta": meta, "single": rows, "clutter": scenes}), indent=1,
+        allow_nan=False) + "\n")
+    atomic_write_text(args.out / "cell.md", markdown(rows, scenes, meta))
+
+
+if __name__ == "__main__":
+    main()
