@@ -100,6 +100,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
            samples: int) -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
+    assert mesh is not None, obj["file"]
     P = resting_pose(mesh)
     posed = mesh.copy()
     posed.apply_transform(P)
