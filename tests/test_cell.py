@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import jsonschema
 import numpy as np
 import pytest
 import trimesh
@@ -22,6 +23,7 @@ from isfgrasp.views import preprocess_views, view_from_depth
 from isfgrasp.visibility import SeenSpace, ViewDepth
 
 TABLE = np.array([0.0, 0.0, 1.0, 0.0])
+SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "grasps.schema.json"
 
 
 @pytest.fixture(scope="module")
@@ -173,6 +175,7 @@ def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> Non
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["format"] == "isfgrasp.grasps/1"
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
     assert np.allclose(doc["scene"]["table"], TABLE, atol=1e-3)
     assert len(doc["scene"]["segments"]) == 1
     for g in doc["grasps"]:

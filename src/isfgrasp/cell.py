@@ -95,6 +95,10 @@ class CellConfig:
     min_segment_points : int
     complete : bool
         Complete each part's hidden side by reflection (clouds).
+    start_height : float or None, metres
+        ISF starts with the hand's lowest point this far above ``table_clearance`` (None:
+        at the sampled surface point, as without a table), moved down by at most
+        ``start_drop`` (metres).
     """
 
     plan: PlanConfig = field(default_factory=PlanConfig)
@@ -111,6 +115,8 @@ class CellConfig:
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     segment_distance: float = 0.004
     min_segment_points: int = 40
+    start_height: float | None = None
+    start_drop: float = 0.005
     complete: bool = True
 
     def validate(self) -> None:
@@ -333,6 +339,19 @@ class CellConstraints:
             Rr = np.eye(3) + np.sin(roll[i]) * K + (1 - np.cos(roll[i])) * K @ K
             out[i] = Rr @ R0
         return out
+
+    def place_start(self, gripper2object: Array, q: Array) -> Array:
+        """With a table, move a start pose along the table normal so that the hand's
+        lowest point is just above it (``start_height``): parts lying on a table are
+        taken low, by a feature within the fingers' reach, not by their top."""
+        if self.table is None or self.config.start_height is None:
+            return gripper2object
+        T = np.array(gripper2object, dtype=np.float64)
+        low = self._table_gap(T, open_joints(self.gripper, q, self.config.open_margin))
+        drop = low - self.config.table_clearance - self.config.start_height
+        # at most ``start_drop`` down: ISF needs the patches near the surface to start
+        T[:3, 3] -= float(np.clip(drop, -np.inf, self.config.start_drop)) * self.table[:3]
+        return T
 
     def adjust(self, gripper2object: Array, q: Array) -> Array:
         """Turn the pose about its contact centre back into the approach cone, then lift it

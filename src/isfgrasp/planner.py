@@ -215,6 +215,8 @@ class GraspConstraints(Protocol):
 
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array: ...
 
+    def place_start(self, gripper2object: Array, q: Array) -> Array: ...
+
     def adjust(self, gripper2object: Array, q: Array) -> Array: ...
 
     def check(self, scene: Scene, grasp: Grasp) -> Grasp: ...
@@ -370,6 +372,8 @@ class Planner:
         """Among random orientations, the start whose palm (the links that carry no
         contact patch) lies farthest outside the object."""
         poses = [start_pose(centre, R, contact_centre) for R in rotations]
+        if self.constraints is not None:
+            poses = [self.constraints.place_start(T, q0) for T in poses]
         if len(poses) == 1:
             return poses[0]
         col = scene.collider
