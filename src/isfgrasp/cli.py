@@ -1,4 +1,4 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | view``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
 input, 1 unexpected failure) and prints one clear line per error.
@@ -164,6 +164,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+
+    w = sub.add_parser("view", help="write a self-contained HTML page showing the grasps in 3-D")
+    w.add_argument("grasps", type=Path, help="grasps file written by 'isfgrasp plan'")
+    w.add_argument("-o", "--output", type=Path, default=Path("grasps.html"))
+    w.add_argument("--object", type=Path, help="default: the path in the grasps file")
+    w.add_argument("--scale", type=float, help="default: the scale in the grasps file")
+    w.add_argument("--gripper", help="default: the gripper in the grasps file")
+    w.add_argument("--top", type=int, help="show only the first N grasps (default: all)")
     return ap
 
 
@@ -188,6 +196,13 @@ def main(argv: list[str] | None = None) -> int:
             from .sim.cli import simulate_command
 
             return simulate_command(args)
+        if args.command == "view":
+            from .viewer import write_viewer
+
+            out = write_viewer(args.grasps, args.output, object_path=args.object,
+                               scale=args.scale, gripper=args.gripper, top=args.top)
+            print(f"viewer written to {out} (open it in a browser)")
+            return 0
         if args.command == "demo":
             return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
                              samples=args.samples, clusters=args.clusters, seed=args.seed,
