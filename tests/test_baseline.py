@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from conftest import benchmark_objects_dir, shared_dir
+from conftest import benchmark_objects_dir
 from isfgrasp.baseline import (
     AntipodalConfig,
     AntipodalPair,
@@ -32,11 +32,8 @@ MU = 0.5
 
 
 @pytest.fixture(scope="module")
-def groove() -> Gripper:
-    shared = shared_dir()
-    if shared is None:
-        pytest.skip("shared/grippers is not available")
-    return load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
+def groove(groove_y10: Gripper) -> Gripper:
+    return groove_y10
 
 
 @pytest.fixture(scope="module")

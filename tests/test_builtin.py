@@ -19,6 +19,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 import isfgrasp.builtin as builtin
+from conftest import shared_dir
 from isfgrasp.builtin import (
     BUILTIN_GRIPPERS,
     GroovePad,
@@ -32,7 +33,9 @@ from isfgrasp.errors import InputError
 
 PARALLEL = ["groove-r10", "flat", "vblock"]
 ALL = ["flat", "groove-r10", "three-finger", "vblock"]
-GROOVE_Y10 = Path("/work/shared/grippers/groove-y10/groove-y10.gripper.toml")
+_SHARED = shared_dir()
+GROOVE_Y10 = Path("/nonexistent") if _SHARED is None else (
+    _SHARED / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
 
 
 @pytest.fixture(scope="module")

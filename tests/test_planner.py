@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from conftest import shared_dir
+from conftest import benchmark_objects_dir
 from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.frames import is_rotation, transform_points
 from isfgrasp.gripper import Gripper, load_gripper
@@ -186,21 +186,21 @@ def test_point_cloud_part_plans_and_grasps_are_on_the_surface() -> None:
 
 
 def _benchmark_objects() -> list[dict[str, object]]:
-    shared = shared_dir()
-    if shared is None:
+    objects = benchmark_objects_dir()
+    if objects is None:
         return []
-    return list(json.loads((shared / "objects" / "objects.json").read_text())["objects"])
+    return list(json.loads((objects / "objects.json").read_text())["objects"])
 
 
 @pytest.mark.parametrize("spec", [o for o in _benchmark_objects() if o["name"] in
                                   ("bunny", "dwarf", "toy_car", "phillips_screwdriver")],
                          ids=lambda o: str(o["name"]))
 def test_benchmark_objects_have_a_collision_free_grasp_under_1_5_mm(
-        spec: dict[str, object]) -> None:
-    shared = shared_dir()
-    assert shared is not None
-    obj = load_object(shared / "objects" / str(spec["file"]), scale=float(spec["scale"]))
-    gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
+        spec: dict[str, object], groove_y10: Gripper) -> None:
+    objects = benchmark_objects_dir()
+    assert objects is not None
+    obj = load_object(objects / str(spec["file"]), scale=float(spec["scale"]))
+    gripper = groove_y10
     result = Planner(gripper, PlanConfig()).plan(obj)
     free = sorted((s for s in result.samples if s.collision_free), key=lambda s: s.fit_error)
     assert free and free[0].fit_error <= 0.0015

@@ -385,8 +385,10 @@ class Collider:
         self.tolerance = float(tolerance)
         self.cloud = np.ascontiguousarray(index.points if cloud is None else cloud, np.float64)
         self._object = None
+        self._triangles: Array | None = None
         if mesh is not None:
             self._object = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+            self._triangles = np.ascontiguousarray(mesh.triangles, dtype=np.float64)
             self._links = [fcl.CollisionObject(b, fcl.Transform()) for b in self.geometry.bvh]
         t = gripper.table
         self._kin = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
@@ -475,6 +477,16 @@ class Collider:
                 hits.append(name)
         return hits
 
+    def _inside_mesh(self, gripper2object: Array, q: Array, link: int,
+                     sample: Array) -> bool:
+        """Whether one link-frame sample of link ``link`` (index into ``geometry``) lies
+        inside the object mesh at the pose (generalised winding number above 1/2)."""
+        assert self._triangles is not None
+        M = np.asarray(gripper2object) @ self.gripper.link_pose(int(self.geometry.links[link]),
+                                                                q)
+        p = (M[:3, :3] @ sample + M[:3, 3]).reshape(1, 3)
+        return bool(winding_numbers(self._triangles, np.ascontiguousarray(p))[0] > 0.5)
+
     def check(self, gripper2object: Array, q: Array) -> CollisionReport:
         """Collision verdict of the whole posed gripper (see the module docstring)."""
         geo = self.geometry
@@ -488,13 +500,16 @@ class Collider:
             if hits:
                 return CollisionReport(True, depth, hits[0])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at
-            # the link sample nearest the object surface tells which.
+            # the link sample nearest the object surface tells which; beyond NEAR that
+            # sign is not trusted (beside an edge the nearest sample's plane can put an
+            # outside point inside), so the mesh's winding number decides.
             sd, d, _ = self.link_sample_distances(gripper2object, q, guard=True)
             owner = geo.sample_link[self.guard_rows]
             for i in range(len(geo.links)):
                 idx = np.flatnonzero(owner == i)
                 j = idx[int(np.argmin(d[idx]))]
-                if sd[j] < 0.0:
+                if sd[j] < 0.0 and (d[j] <= NEAR or self._inside_mesh(
+                        gripper2object, q, i, geo.samples[self.guard_rows[j]])):
                     return CollisionReport(True, max(depth, -float(sd[j])), geo.names[i])
             return CollisionReport(False, depth, None)
         if depth > self.tolerance:

@@ -120,8 +120,11 @@ def _table(value: Any, source: str | None) -> Array | None:
 
 
 def _viewpoints(value: Any, source: str | None) -> Array:
+    """``scene.viewpoints``: a list of ``[x, y, z]`` or of ``{"position": [x, y, z]}``."""
     if value is None:
         return np.zeros((0, 3))
+    if isinstance(value, list):
+        value = [v.get("position") if isinstance(v, dict) else v for v in value]
     try:
         pts = np.asarray(value, dtype=np.float64).reshape(-1, 3)
     except (TypeError, ValueError, OverflowError):
