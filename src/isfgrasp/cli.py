@@ -1,4 +1,4 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | batch | report | design``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
 input, 1 unexpected failure) and prints one clear line per error.
@@ -26,14 +26,22 @@ DEMO_GRIPPER = "groove-r10"
 
 def resolve_gripper(spec: str) -> tuple[Gripper, str | None]:
     """A ``*.gripper.toml`` path or a built-in name -> (gripper, built-in name or None)."""
-    from .builtin import builtin_gripper_path, builtin_names
     from .gripper import load_gripper
+
+    path = resolve_gripper_path(spec)
+    return load_gripper(path), None if path == Path(spec) else spec
+
+
+def resolve_gripper_path(spec: str) -> Path:
+    """A ``*.gripper.toml`` path or a built-in name -> the ``*.gripper.toml`` path (a
+    built-in's package is generated into the cache once)."""
+    from .builtin import builtin_gripper_path, builtin_names
 
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
-        return load_gripper(p), None
+        return p
     if spec in builtin_names():
-        return load_gripper(builtin_gripper_path(spec)), spec
+        return builtin_gripper_path(spec)
     raise InputError(f"no gripper file '{spec}' and no built-in gripper of that name",
                      field="--gripper",
                      fix=f"give a *.gripper.toml path or one of: {', '.join(builtin_names())}")
@@ -164,6 +172,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+    from .batch_cli import add_batch_commands
+
+    add_batch_commands(sub)
     return ap
 
 
@@ -188,6 +199,10 @@ def main(argv: list[str] | None = None) -> int:
             from .sim.cli import simulate_command
 
             return simulate_command(args)
+        if args.command in ("batch", "report", "design"):
+            from .batch_cli import run_batch_command
+
+            return run_batch_command(args)
         if args.command == "demo":
             return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
                              samples=args.samples, clusters=args.clusters, seed=args.seed,
