@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import __version__
-from .errors import InputError, IsfgraspError, MissingExtraError
+from .errors import GripperFormatError, InputError, IsfgraspError, MissingExtraError
 from .store import GraspRow, PairKey, PairRecord, Store
 
 if TYPE_CHECKING:
@@ -137,7 +137,12 @@ def gripper_digest(spec: str) -> tuple[str, str]:
 
     toml_path = resolve_gripper_path(spec)
     h = hashlib.sha256()
-    raw = toml_path.read_bytes()
+    try:
+        raw = toml_path.read_bytes()
+    except OSError as e:
+        raise GripperFormatError(f"cannot read the gripper file ({e.strerror})", path=toml_path,
+                                 field="--gripper", fix="give an existing *.gripper.toml or a "
+                                 "built-in name") from None
     h.update(raw)
     try:
         doc = tomllib.loads(raw.decode("utf-8"))
@@ -164,15 +169,18 @@ def gripper_digest(spec: str) -> tuple[str, str]:
     return h.hexdigest()[:32], str(toml_path)
 
 
-def make_tasks(parts: Sequence[str | Path], grippers: Sequence[str],
-               settings: BatchSettings) -> list[PairTask]:
-    """One task per (part, gripper), grippers outermost; duplicates (same digests) once."""
+def make_tasks(parts: Sequence[str | Path], grippers: Sequence[str | tuple[str, str]],
+               settings: BatchSettings, part_digests: Sequence[str] | None = None
+               ) -> list[PairTask]:
+    """One task per (part, gripper), grippers outermost; duplicates (same digests) once.
+    A gripper is a spec or an already computed ``(digest, toml path)``."""
     sd = settings.digest()
-    part_keys = [(str(Path(p)), part_digest(p)) for p in parts]
+    digests = part_digests if part_digests is not None else [part_digest(p) for p in parts]
+    part_keys = [(str(Path(p)), d) for p, d in zip(parts, digests, strict=True)]
     tasks: list[PairTask] = []
     seen: set[PairKey] = set()
     for spec in grippers:
-        gd, toml_path = gripper_digest(spec)
+        gd, toml_path = spec if isinstance(spec, tuple) else gripper_digest(spec)
         for path, pd in part_keys:
             key = PairKey(pd, gd, sd)
             if key not in seen:
@@ -187,12 +195,15 @@ _GRIPPERS: dict[str, Gripper] = {}  # per worker process: gripper digest -> load
 
 
 def _cached_gripper(task: PairTask) -> tuple[Gripper, bool]:
+    """The task's gripper, loaded (with its collision grids) once per worker process."""
     g = _GRIPPERS.get(task.key.gripper_digest)
     if g is not None:
         return g, True
+    from .collision import link_geometry
     from .gripper import load_gripper
 
     g = load_gripper(task.gripper_spec)
+    link_geometry(g)  # collision grids, memoised on the gripper object
     _GRIPPERS[task.key.gripper_digest] = g
     return g, False
 
@@ -213,14 +224,15 @@ def run_pair(task: PairTask) -> PairRecord:
     base: dict[str, Any] = {"key": task.key, "part_path": str(part), "part_name": part.name,
                             "gripper_spec": task.gripper_spec, "worker": _worker_name()}
     timing: dict[str, float] = {}
+    summary: dict[str, Any] = {}
     gripper_name = Path(task.gripper_spec).name.removesuffix(".gripper.toml")
     try:
         t0 = time.perf_counter()
         gripper, cached = _cached_gripper(task)
         gripper_name = gripper.name
-        timing["gripper_s"] = 0.0 if cached else time.perf_counter() - t0
-        summary, grasps = _plan_pair(task, gripper, timing)
         summary["gripper_cached"] = cached
+        timing["gripper_s"] = 0.0 if cached else time.perf_counter() - t0
+        grasps = _plan_pair(task, gripper, timing, summary)
         return PairRecord(gripper=gripper_name, status="ok", summary=summary, timing=timing,
                           grasps=grasps, **base)
     except (IsfgraspError, OSError) as e:
@@ -229,11 +241,13 @@ def run_pair(task: PairTask) -> PairRecord:
         last = traceback.format_exception(e)[-2].strip() if e.__traceback__ else ""
         msg = f"{type(e).__name__}: {e} ({last})"
     log.warning("pair %s x %s failed: %s", part.name, gripper_name, msg)
-    return PairRecord(gripper=gripper_name, status="failed", error=msg, timing=timing, **base)
+    return PairRecord(gripper=gripper_name, status="failed", error=msg, summary=summary,
+                      timing=timing, **base)
 
 
-def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float]
-               ) -> tuple[dict[str, Any], tuple[GraspRow, ...]]:
+def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float],
+               summary: dict[str, Any]) -> tuple[GraspRow, ...]:
+    """Plan (and simulate); fills ``timing`` and ``summary``, returns the grasp rows."""
     from .io import grasps_document
     from .objects import load_object
     from .planner import PlanConfig, Planner
@@ -252,7 +266,7 @@ def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float]
                           scale=obj.scale)
     entries = doc["grasps"]
     sim: dict[int, Any] = {}
-    summary: dict[str, Any] = dict(doc["summary"])
+    summary.update(doc["summary"])
     if st.simulate and entries:
         from .sim import simulate_grasps
 
@@ -288,7 +302,7 @@ def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float]
     summary["best_fit_error_mm"] = min((g.fit_error_mm for g in ex), default=None)
     summary["best_coverage"] = max((g.coverage_min for g in ex), default=None)
     summary["best_hold_force_n"] = min(forces, default=None)
-    return summary, tuple(rows)
+    return tuple(rows)
 
 
 # ---------------------------------------------------------------------------- client
@@ -333,14 +347,16 @@ def run_batch(parts: Sequence[str | Path], grippers: Sequence[str], store: str |
         raise InputError("no parts or no grippers given", field="PART / --gripper",
                          fix="give at least one part file and one gripper")
     t0 = time.perf_counter()
+    gripper_keys = [gripper_digest(g) for g in grippers]  # bad input fails before the store
     st = store if isinstance(store, Store) else Store(store)
     own_store = not isinstance(store, Store)
     try:
+        tasks = make_tasks(parts, gripper_keys, settings,
+                           st.part_digests(parts, part_digest))
         sd = settings.digest()
         st.add_settings(sd, settings.as_dict())
         if retry_failed:
             st.forget_failed(sd)
-        tasks = make_tasks(parts, grippers, settings)
         done = st.finished(sd)
         todo = [t for t in tasks if (t.key.part_digest, t.key.gripper_digest) not in done]
         skipped = len(tasks) - len(todo)

@@ -85,13 +85,13 @@ def run_batch_command(args: argparse.Namespace) -> int:
         from .design import parse_param, run_design
 
         ranges = [parse_param(t, args.family) for t in args.param]
-        res = run_design(args.parts, args.family, ranges, args.output, budget=args.budget,
+        des = run_design(args.parts, args.family, ranges, args.output, budget=args.budget,
                          settings=_settings(args), workers=args.workers,
                          scheduler=args.scheduler, seed=args.seed)
-        vals = ", ".join(f"{k} {v:g}" for k, v in res.best["values"].items())
-        print(f"{res.method}: {len(res.candidates)} candidates; best {vals}: score "
-              f"{res.best['score']:.3f}; gripper package, print STLs, design.json and "
-              f"score.png in {res.output}")
+        vals = ", ".join(f"{k} {v:g}" for k, v in des.best["values"].items())
+        print(f"{des.method}: {len(des.candidates)} candidates; best {vals}: score "
+              f"{des.best['score']:.3f}; gripper package, print STLs, design.json and "
+              f"score.png in {des.output}")
         return 0
     from .batch import progress_bar, run_batch
 

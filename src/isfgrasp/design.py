@@ -165,8 +165,11 @@ def _evaluate(family: str, batch: list[dict[str, float]], parts: Sequence[Path],
 def run_design(parts: Sequence[str | Path], family: str, ranges: Sequence[ParamRange],
                output: str | Path, *, budget: int | None = None,
                settings: BatchSettings | None = None, workers: int = 2,
-               scheduler: str | None = None, seed: int = 0) -> DesignResult:
-    """Search the family's parameters, write the best gripper and the report to ``output``."""
+               scheduler: str | None = None, seed: int = 0, client: Any = None
+               ) -> DesignResult:
+    """Search the family's parameters, write the best gripper and the report to ``output``
+    (a ``client`` of a running Dask cluster is used as is; else ``scheduler``'s, else a
+    LocalCluster of ``workers`` processes)."""
     if family not in FAMILIES:
         raise InputError(f"unknown family {family!r}", field="--family",
                          fix=f"use one of: {', '.join(FAMILIES)}")
@@ -191,8 +194,10 @@ def run_design(parts: Sequence[str | Path], family: str, ranges: Sequence[ParamR
 
     from .batch import local_cluster
 
-    cluster = None if scheduler else local_cluster(workers)
-    client = Client(scheduler or cluster)
+    own = client is None
+    cluster = None if scheduler or not own else local_cluster(workers)
+    if own:
+        client = Client(scheduler or cluster)
     try:
         if grid_size is not None and (budget is None or grid_size <= budget):
             method = "grid"
@@ -205,7 +210,8 @@ def run_design(parts: Sequence[str | Path], family: str, ranges: Sequence[ParamR
             candidates = _optuna(family, ranges, budget or 30, paths, settings, store,
                                  cand_dir, client, workers, seed)
     finally:
-        client.close()
+        if own:
+            client.close()
         if cluster is not None:
             cluster.close()
     feasible = [c for c in candidates if c["feasible"]]
@@ -256,6 +262,7 @@ def _write_outputs(out: Path, family: str, ranges: Sequence[ParamRange],
     printed = []
     for f in g.fingers:
         mesh = trimesh.load(out / "gripper" / "meshes" / f"{f.link}.stl", force="mesh")
+        assert isinstance(mesh, trimesh.Trimesh)
         mesh.apply_scale(1000.0)  # printers take millimetres
         if not mesh.is_watertight:
             log.warning("finger body %s is not watertight; check it before printing", f.link)

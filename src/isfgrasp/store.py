@@ -11,9 +11,10 @@ keys already present.
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,6 +83,12 @@ CREATE TABLE IF NOT EXISTS grasps (
     PRIMARY KEY (pair_id, rank)
 );
 CREATE INDEX IF NOT EXISTS pairs_by_settings ON pairs (settings_digest);
+CREATE TABLE IF NOT EXISTS part_files (
+    path      TEXT PRIMARY KEY,
+    size      INTEGER NOT NULL,
+    mtime_ns  INTEGER NOT NULL,
+    digest    TEXT NOT NULL
+);
 """
 
 
@@ -176,6 +183,37 @@ class Store:
     def add_settings(self, digest: str, settings: dict[str, Any]) -> None:
         self.db.execute("INSERT OR IGNORE INTO settings VALUES (?, ?)",
                         (digest, json.dumps(settings, sort_keys=True)))
+
+    def part_digests(self, paths: Sequence[str | Path], compute: Callable[[Path], str]
+                     ) -> list[str]:
+        """Digest of each part file, reusing the stored one while the file's size and
+        modification time are unchanged (as ``make`` and git do); new digests are stored
+        in one transaction."""
+        known = {p: (n, m, d) for p, n, m, d in
+                 self.db.execute("SELECT path, size, mtime_ns, digest FROM part_files")}
+        out: list[str] = []
+        new = []
+        for p in paths:
+            path = Path(p)
+            try:
+                st = path.stat()
+            except OSError:
+                out.append(compute(path))
+                continue
+            key = os.path.abspath(path)
+            hit = known.get(key)
+            if hit is not None and hit[0] == st.st_size and hit[1] == st.st_mtime_ns:
+                out.append(hit[2])
+            else:
+                d = compute(path)
+                new.append((key, st.st_size, st.st_mtime_ns, d))
+                out.append(d)
+        if new:
+            with self.db:
+                self.db.execute("BEGIN")
+                self.db.executemany("INSERT OR REPLACE INTO part_files VALUES (?, ?, ?, ?)",
+                                    new)
+        return out
 
     def finished(self, settings_digest: str, *, include_failed: bool = True
                  ) -> set[tuple[str, str]]:
