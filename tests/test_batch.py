@@ -128,9 +128,15 @@ def test_resume_skips_stored_pairs_without_a_cluster(batch_store, parts, tmp_pat
 def test_retry_failed_plans_failed_pairs_again(client, batch_store, parts, tmp_path):
     store = tmp_path / "copy.sqlite"
     shutil.copy(batch_store, store)
-    res = run_batch(parts, ["flat"], store, SETTINGS, client=client, retry_failed=True)
+    # through the scheduler's address, as with --scheduler tcp://host:8786
+    res = run_batch(parts, ["flat"], store, SETTINGS, scheduler=client.scheduler.address,
+                    retry_failed=True)
     assert (res.submitted, res.skipped, res.failed) == (2, 3, 2)
-    assert len(_rows(store)) == 10
+    rows = _rows(store)
+    assert len(rows) == 10
+    before = max(r["finished_at"] for r in _rows(batch_store))
+    again = {(r["part_name"], r["gripper"]) for r in rows if r["finished_at"] > before}
+    assert again == {("broken.stl", "flat"), ("missing.stl", "flat")}
 
 
 def test_digests_follow_content(tmp_path, parts):

@@ -356,7 +356,7 @@ def run_batch(parts: Sequence[str | Path], grippers: Sequence[str], store: str |
         sd = settings.digest()
         st.add_settings(sd, settings.as_dict())
         if retry_failed:
-            st.forget_failed(sd)
+            st.forget_failed([t.key for t in tasks])
         done = st.finished(sd)
         todo = [t for t in tasks if (t.key.part_digest, t.key.gripper_digest) not in done]
         skipped = len(tasks) - len(todo)

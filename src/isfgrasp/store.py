@@ -223,10 +223,15 @@ class Store:
             sql += " AND status = 'ok'"
         return {(p, g) for p, g in self.db.execute(sql, (settings_digest,))}
 
-    def forget_failed(self, settings_digest: str) -> int:
-        """Delete the failed pairs under these settings (to retry them); returns how many."""
-        cur = self.db.execute("DELETE FROM pairs WHERE settings_digest = ? AND status='failed'",
-                              (settings_digest,))
+    def forget_failed(self, keys: Sequence[PairKey]) -> int:
+        """Delete the failed pairs among ``keys`` (to retry them), in one transaction;
+        returns how many."""
+        with self.db:
+            self.db.execute("BEGIN")
+            cur = self.db.executemany(
+                "DELETE FROM pairs WHERE part_digest = ? AND gripper_digest = ? AND "
+                "settings_digest = ? AND status = 'failed'",
+                [(k.part_digest, k.gripper_digest, k.settings_digest) for k in keys])
         return cur.rowcount
 
     def write_pair(self, rec: PairRecord) -> bool:
