@@ -1,8 +1,8 @@
 """Benchmark: batch throughput on Dask with 1 and 2 workers, the per-pair cost split, the
 store's share of the run and the resume overhead for 1,000 finished pairs.
 
-The parts are the shared objects (``objects.json``), scaled to metres and written as STL,
-with the built-in grippers ``groove-r10`` and ``flat``: 22 pairs per run. The 1- and
+The parts are the first ``--parts`` shared objects (``objects.json``), scaled to metres and
+written as STL, with the built-in grippers ``groove-r10`` and ``flat``. The 1- and
 2-worker runs alternate (``--rounds`` of each) in this one process, each on a fresh store
 and a LocalCluster started before timing (so the figures are the steady rate, cluster
 start-up is reported apart); the machine's load is recorded before and after every run.
@@ -11,7 +11,8 @@ holding 1,000 finished pairs (real planner records of one part, written under th
 1,000 distinct part files), then ``run_batch`` over those 1,000 parts, which must skip them
 all. Writes ``benchmarks/results/batch.md`` and ``batch.json``.
 
-Usage: ``python benchmarks/bench_batch.py [--shared ../shared] [--rounds 2] [--samples 60]``.
+Usage: ``python benchmarks/bench_batch.py [--shared ../shared] [--parts 6] [--rounds 2]
+[--samples 60] [--sim-parts 2]``.
 """
 
 from __future__ import annotations
@@ -88,6 +89,29 @@ def timed_run(parts: list[Path], workers: int, settings: BatchSettings, store: P
             "load_before": load_before, "load_after": load()}
 
 
+def _noop(i: int) -> int:
+    return i
+
+
+def scheduler_overhead(n: int = 2000) -> dict:
+    """Round trip of ``n`` trivial tasks through a 2-worker LocalCluster: the scheduler's
+    and the client's serial cost per task."""
+    from distributed import Client, wait
+
+    cluster = local_cluster(2)
+    client = Client(cluster)
+    try:
+        client.wait_for_workers(2)
+        wait(client.map(_noop, range(100), pure=False))  # warm-up
+        t0 = time.perf_counter()
+        wait(client.map(_noop, range(n), pure=False))
+        dt = time.perf_counter() - t0
+    finally:
+        client.close()
+        cluster.close()
+    return {"tasks": n, "seconds": dt, "per_task_s": dt / n, "load": load()}
+
+
 def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 1000) -> dict:
     """Time a resumed run over ``n`` finished pairs (nothing left to plan)."""
     task = make_tasks([part], ["groove-r10"], settings)[0]
@@ -110,11 +134,12 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
             st.write_pair(dataclasses.replace(rec, key=t.key, part_path=t.part_path))
         write_s = st.write_s
     fill_s = time.perf_counter() - t0
-    times = []
+    times, cpu = [], []
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_batch(parts, ["groove-r10"], store, settings)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         assert res.submitted == 0 and res.skipped == n
     t0 = time.perf_counter()
     make_tasks(parts, ["groove-r10"], settings)
@@ -125,7 +150,8 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
         query_s = time.perf_counter() - t0
         grasps = st.db.execute("SELECT COUNT(*) FROM grasps").fetchone()[0]
     return {"finished_pairs": n, "grasps_stored": grasps, "resume_s": statistics.median(times),
-            "resume_runs_s": times, "digests_s": digest_s, "query_s": query_s,
+            "resume_runs_s": times, "resume_cpu_s": statistics.median(cpu), "load": load(),
+            "digests_s": digest_s, "query_s": query_s,
             "write_per_pair_s": write_s / n, "fill_s": fill_s, "part_bytes": len(data)}
 
 
@@ -134,12 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shared", type=Path, default=HERE.parent.parent / "shared")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--samples", type=int, default=60)
-    ap.add_argument("--sim-parts", type=int, default=4)
+    ap.add_argument("--parts", type=int, default=6, help="shared objects used (default 6)")
+    ap.add_argument("--sim-parts", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results")
     args = ap.parse_args(argv)
     settings = BatchSettings(samples=args.samples, seed=0)
     tmp = Path(tempfile.mkdtemp(prefix="bench-batch-"))
-    parts = scaled_parts(args.shared, tmp)
+    parts = scaled_parts(args.shared, tmp)[:args.parts]
     runs = []
     # warm-up: numba caches and the grippers' link grids on disk (not timed)
     run_batch(parts[:1], GRIPPERS, tmp / "warm.sqlite", BatchSettings(samples=2), workers=1)
@@ -155,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(sim))
     resume = resume_overhead(parts[0], tmp, settings)
     print(json.dumps(resume))
+    sched = scheduler_overhead()
+    print(json.dumps(sched))
 
     def agg(w: int) -> dict:
         rs = [x for x in runs if x["workers"] == w]
@@ -172,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "platform": platform.platform()},
            "parts": len(parts), "grippers": GRIPPERS, "settings": settings.as_dict(),
-           "runs": runs, "simulate_run": sim, "resume": resume,
+           "runs": runs, "simulate_run": sim, "resume": resume, "scheduler": sched,
            "summary": {"pairs_per_min_1": one["pairs_per_min"],
                        "pairs_per_min_2": two["pairs_per_min"], "speedup_2_over_1": speedup,
                        "max_store_write_share": max(x["store_write_share"] for x in runs),
@@ -181,7 +210,10 @@ def main(argv: list[str] | None = None) -> int:
                        "cluster_100_pairs_per_hour_plan": 100 * 3600 / worker_s,
                        "cluster_100_pairs_per_hour_sim":
                            None if sim_s is None else 100 * 3600 / (worker_s + sim_s),
-                       "client_write_limit_pairs_per_hour": 3600 / write_pp}}
+                       "client_write_limit_pairs_per_hour": 3600 / write_pp,
+                       "serial_per_pair_s": write_pp + sched["per_task_s"],
+                       "serial_limit_pairs_per_hour":
+                           3600 / (write_pp + sched["per_task_s"])}}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
     (args.out / "batch.md").write_text(markdown(doc) + "\n")
@@ -196,7 +228,8 @@ def markdown(doc: dict) -> str:
     lines = [
         "# Batch throughput (bench_batch.py)",
         "",
-        f"{doc['parts']} shared objects x {len(doc['grippers'])} grippers "
+        f"{doc['parts']} shared objects (the first of objects.json) x "
+        f"{len(doc['grippers'])} grippers "
         f"({', '.join(doc['grippers'])}) = {doc['runs'][0]['pairs']} pairs per run, "
         f"{doc['settings']['samples']} samples, seed 0; {doc['machine']['cpus']}-core machine "
         "shared with other jobs (load average 1/5/15 min before and after each run below). "
@@ -223,7 +256,8 @@ def markdown(doc: dict) -> str:
         f"- Store writes: at most {100 * s['max_store_write_share']:.2f} % of a run "
         f"(target <= 5 %); {1e3 * r['write_per_pair_s']:.2f} ms per pair with "
         f"{r['grasps_stored'] // r['finished_pairs']} grasps.",
-        f"- Resume over {r['finished_pairs']} finished pairs: **{r['resume_s']:.3f} s** "
+        f"- Resume over {r['finished_pairs']} finished pairs: **{r['resume_s']:.3f} s** wall, "
+        f"{r['resume_cpu_s']:.3f} s CPU (load {r['load']}) "
         f"(target < 1 s; part digests from the store's cache of size and mtime; hashing "
         f"all {r['finished_pairs']} files of {r['part_bytes'] / 1e3:.0f} kB again: "
         f"{r['digests_s']:.3f} s), "
@@ -232,8 +266,10 @@ def markdown(doc: dict) -> str:
         f"{s['cluster_100_pairs_per_hour_plan']:.0f} pairs/h planning"
         + (f", {s['cluster_100_pairs_per_hour_sim']:.0f} pairs/h with simulation"
            if s["cluster_100_pairs_per_hour_sim"] else "")
-        + f"; the client's serial writes would cap it at "
-        f"{s['client_write_limit_pairs_per_hour']:.0f} pairs/h.",
+        + f"; serial per pair: the client's store write {1e3 * r['write_per_pair_s']:.2f} ms "
+        f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
+        f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']}), a cap of "
+        f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h.",
     ]
     return "\n".join(lines)
 

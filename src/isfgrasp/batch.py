@@ -93,7 +93,8 @@ class BatchResult:
     failed: int
     wall_s: float
     write_s: float
-    records: tuple[PairRecord, ...] = ()
+    records: tuple[PairRecord, ...] = ()  # with keep_records: every pair written
+    failures: tuple[PairRecord, ...] = ()  # the failed pairs written by this run
 
 
 # ---------------------------------------------------------------------------- digests
@@ -315,7 +316,7 @@ def local_cluster(workers: int) -> Any:
     except ImportError:
         raise MissingExtraError("batch", "distributed") from None
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None, silence_logs=logging.WARNING,
+                        dashboard_address=":0", silence_logs=logging.WARNING,
                         env=dict(SINGLE_THREAD_ENV))
 
 
@@ -365,6 +366,7 @@ def run_batch(parts: Sequence[str | Path], grippers: Sequence[str], store: str |
                      len(tasks), len(todo))
         ok = failed = 0
         records: list[PairRecord] = []
+        failures: list[PairRecord] = []
         if todo:
             for rec in _execute(todo, scheduler=scheduler, workers=workers, client=client):
                 if st.write_pair(rec):
@@ -372,10 +374,12 @@ def run_batch(parts: Sequence[str | Path], grippers: Sequence[str], store: str |
                     failed += rec.status == "failed"
                     if keep_records:
                         records.append(rec)
+                    if rec.status == "failed":
+                        failures.append(rec)
                 if progress is not None:
                     progress(ok + failed, len(todo), failed, time.perf_counter() - t0)
         return BatchResult(len(todo), skipped, ok, failed, time.perf_counter() - t0,
-                           st.write_s, tuple(records))
+                           st.write_s, tuple(records), tuple(failures))
     finally:
         if own_store:
             st.close()

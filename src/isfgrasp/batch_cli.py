@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -95,10 +94,6 @@ def run_batch_command(args: argparse.Namespace) -> int:
         return 0
     from .batch import progress_bar, run_batch
 
-    missing = [p for p in args.parts if not p.exists()]
-    if missing:
-        log.warning("%d part file(s) do not exist (e.g. %s); they are recorded as failed",
-                    len(missing), missing[0])
     if args.no_progress:
         bar, update = None, None
     else:
@@ -113,5 +108,9 @@ def run_batch_command(args: argparse.Namespace) -> int:
     rate = 60 * (res.ok + res.failed) / res.wall_s if res.wall_s > 0 else 0.0
     print(f"{res.ok + res.failed} pairs planned ({res.failed} failed), {res.skipped} already "
           f"in {args.store}; {rate:.1f} pairs/min; store writes {res.write_s:.3f} s of "
-          f"{res.wall_s:.1f} s", file=sys.stdout)
+          f"{res.wall_s:.1f} s")
+    for rec in res.failures[:5]:
+        print(f"failed: {rec.part_name} x {rec.gripper}: {rec.error}")
+    if len(res.failures) > 5:
+        print(f"... and {len(res.failures) - 5} more failed pairs (isfgrasp report lists them)")
     return 0
