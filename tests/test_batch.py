@@ -386,3 +386,41 @@ def test_part_digest_cache_rehashes_changed_files(tmp_path):
         os.utime(p, ns=(p.stat().st_atime_ns, p.stat().st_mtime_ns + 1_000_000))
         assert st.part_digests([p], digest) == [part_digest(p)] != first
         assert len(calls) == 2
+
+
+def test_design_uses_optuna_when_the_grid_exceeds_the_budget(client, tmp_path):
+    from isfgrasp.design import parse_param, run_design
+
+    parts = [_cylinder(tmp_path / "cyl9.stl", 0.009)]
+    res = run_design(parts, "groove", [parse_param("radius=7:12:1", "groove")],
+                     tmp_path / "best", budget=2, settings=BatchSettings(samples=8),
+                     client=client)
+    assert res.method == "optuna-tpe" and len(res.candidates) == 2
+    for c in res.candidates:
+        assert c["values"]["radius"] in {7.0, 8.0, 9.0, 10.0, 11.0, 12.0}
+        assert c["feasible"] and 0.0 <= c["score"] <= 1.0
+    assert res.best["score"] == max(c["score"] for c in res.candidates)
+    assert (tmp_path / "best" / "design.json").is_file()
+
+
+def test_design_parameters_and_score():
+    from isfgrasp.design import build_params, design_score, parse_param
+    from isfgrasp.errors import InputError
+
+    r = parse_param("radius=6:14:2", "groove")
+    assert r.grid() == [6.0, 8.0, 10.0, 12.0, 14.0]
+    assert parse_param("angle=60:120", "vgroove").step is None
+    for bad in ("radius=9", "radius=9:8", "angle=60:90", "radius=a:b", "radius=1:2:0"):
+        with pytest.raises(InputError):
+            parse_param(bad, "groove")
+    p = build_params("groove", {"radius": 9.0})
+    assert p.pad.radius == pytest.approx(0.009) and p.pad.depth == pytest.approx(0.004)
+    assert build_params("groove", {"radius": 9.0}).name == p.name != build_params(
+        "groove", {"radius": 9.5}).name
+    with pytest.raises(InputError):
+        build_params("groove", {"radius": 3.0})  # deeper than its radius
+    row = {"status": "ok", "executable": 2, "best_fit_error_mm": 0.5, "sim_top1_success": 0}
+    assert design_score(row, simulate=False) == pytest.approx(0.75)
+    assert design_score(row, simulate=True) == 0.0
+    assert design_score({**row, "best_fit_error_mm": 3.0}, simulate=False) == 0.0
+    assert design_score({**row, "executable": 0}, simulate=False) == 0.0
