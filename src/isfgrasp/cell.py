@@ -303,13 +303,13 @@ class CellConstraints:
         self.labels = labels
         self.observed = observed
         self.masses = list(masses)
-        self.tree = KDTree(points)
         self.cos_cone = float(np.cos(np.radians(config.approach_cone_deg)))
         self.axis = np.asarray(gripper.approach, dtype=np.float64)
         self.axis = self.axis / np.linalg.norm(self.axis)
         from .collision import link_geometry
 
         self.geometry = link_geometry(gripper)
+        self._open_cache: dict[bytes, Array] = {}
         # a link's lowest point is a vertex of its convex hull: the table test is exact
         geo = self.geometry
         hulls = [np.asarray(gripper.link_meshes[n].convex_hull.vertices) for n in geo.names]
@@ -347,7 +347,7 @@ class CellConstraints:
         if self.table is None or self.config.start_height is None:
             return gripper2object
         T = np.array(gripper2object, dtype=np.float64)
-        low = self._table_gap(T, open_joints(self.gripper, q, self.config.open_margin))
+        low = self._table_gap(T, self._open(q))
         drop = low - self.config.table_clearance - self.config.start_height
         # at most ``start_drop`` down: ISF needs the patches near the surface to start
         T[:3, 3] -= float(np.clip(drop, -np.inf, self.config.start_drop)) * self.table[:3]
@@ -375,7 +375,7 @@ class CellConstraints:
                 T[:3, 3] = R @ (T[:3, 3] - c) + c
         if self.table is not None:
             low = min(self._table_gap(T, q),
-                      self._table_gap(T, open_joints(self.gripper, q, self.config.open_margin)))
+                      self._table_gap(T, self._open(q)))
             need = self.config.table_clearance + 0.0005 - low
             if need > 0:
                 T[:3, 3] += need * self.table[:3]
@@ -386,6 +386,19 @@ class CellConstraints:
         geo = self.geometry
         owner = geo.sample_link if rows is None else geo.sample_link[rows]
         return self._posed(T, q, rows), owner
+
+    def _open(self, q: Array) -> Array:
+        """:func:`open_joints` of ``q``, remembered (the planner asks for the same joints
+        several times per sample)."""
+        key = np.asarray(q, dtype=np.float64).tobytes()
+        hit = self._open_cache.get(key)
+        if hit is None:
+            hit = open_joints(self.gripper, np.asarray(q, dtype=np.float64),
+                              self.config.open_margin)
+            if len(self._open_cache) > 4096:
+                self._open_cache.clear()
+            self._open_cache[key] = hit
+        return hit
 
     def _table_gap(self, T: Array, q: Array) -> float:
         """Height of the lowest link vertex above the table at ``T``, ``q``."""
@@ -410,10 +423,9 @@ class CellConstraints:
         unseen-space tests run only for grasps that would otherwise be executable."""
         cfg = self.config
         pc = cfg.plan
-        g = self.gripper
         T, q = grasp.gripper2object, grasp.joints
         a = T[:3, :3] @ self.axis
-        qo = open_joints(g, q, cfg.open_margin)
+        qo = self._open(q)
         pre = T.copy()
         pre[:3, 3] -= cfg.pregrasp_distance * a
         reason: str | None = None
@@ -424,7 +436,7 @@ class CellConstraints:
             clearance = min(self._table_gap(T, q), self._table_gap(T, qo))
             if reason is None and clearance < cfg.table_clearance:
                 reason = "a link is below the table"
-        seg, seen_f, two = self._held(T, q)
+        seg, seen_f, two = self._held(scene, T, q)
         if reason is None and two:
             reason = "the fingers touch two parts"
         hold = grasp.hold_force
@@ -445,16 +457,15 @@ class CellConstraints:
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
 
-    def _held(self, T: Array, q: Array) -> tuple[int, NDArray[np.bool_], bool]:
+    def _held(self, scene: Scene, T: Array, q: Array) -> tuple[int, NDArray[np.bool_], bool]:
         """The segment the fingers' patches touch (majority of the points within 2 mm),
         per finger whether those points were seen, and whether the fingers touch two."""
         fingers = self.gripper.finger_points(q)
         seen_f = np.zeros(len(fingers), dtype=np.bool_)
         segs = []
+        index = scene.index  # built on ``self.points``, in their order
         for i, (fp, _) in enumerate(fingers):
-            d, j = self.tree.query(fp @ T[:3, :3].T + T[:3, 3], k=1)
-            d = np.asarray(d).ravel()
-            j = np.asarray(j).ravel().astype(np.int64)
+            j, d = index.grid.query(fp @ T[:3, :3].T + T[:3, 3], index.points)
             near = j[d < 0.002]
             if len(near):
                 lab = self.labels[near]
@@ -495,18 +506,35 @@ class CellConstraints:
         tol = scene.collider.tolerance
         steps = max(1, int(np.ceil(cfg.pregrasp_distance / cfg.path_step)))
         rows = scene.collider.guard_rows
+        back = cfg.pregrasp_distance * a
+        if self.table is not None:
+            # the hand only translates: every vertex rises or falls alike, so the lowest
+            # point of the path is at one of its ends
+            P = T.copy()
+            P[:3, 3] -= back
+            if min(self._table_gap(T, qo), self._table_gap(P, qo)) < cfg.table_clearance:
+                return "the approach path goes through the table", 0.0
+        # the points the moving hand can reach: within its bounding radius of the segment
+        # its contact centre travels
+        pts_link = self._link_points(scene, T, qo, rows)[0]
+        c0 = T[:3, :3] @ self.gripper.contact_center(qo) + T[:3, 3]
+        reach = float(np.linalg.norm(pts_link - c0, axis=1).max()) + 0.005
+        cloud = scene.collider.cloud
+        rel = cloud - c0
+        s_par = np.clip(rel @ (-back) / max(float(back @ back), 1e-12), 0.0, 1.0)
+        near = np.linalg.norm(rel + s_par[:, None] * back, axis=1) < reach
+        sub = np.ascontiguousarray(cloud[near])
         along = []
         for s in np.linspace(0.0, 1.0, steps + 1):
             P = T.copy()
-            P[:3, 3] -= s * cfg.pregrasp_distance * a
-            if self.table is not None and self._table_gap(P, qo) < cfg.table_clearance:
-                return "the approach path goes through the table", 0.0
-            per_link, _ = scene.collider.object_in_links(P, qo)
-            if per_link.min() < -tol:
-                return ("the pre-grasp collides" if s == 1.0 else
-                        "the approach path collides"), 0.0
+            P[:3, 3] -= s * back
+            if len(sub):
+                per_link, _ = scene.collider.object_in_links(P, qo, points=sub)
+                if per_link.min() < -tol:
+                    return ("the pre-grasp collides" if s == 1.0 else
+                            "the approach path collides"), 0.0
             if self.seen is not None:
-                along.append(self._link_points(scene, P, qo, rows)[0])
+                along.append(pts_link - s * back)
         unseen = float(self._hidden_depth(np.concatenate(along)).max()) if along else 0.0
         others = self.points[self.labels != seg]
         if len(others):
