@@ -670,8 +670,9 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
     """Plan grasps on the unsegmented cloud of ``views`` (see the module docstring and
     :func:`observe`, whose errors it raises)."""
     cfg = config or CellConfig()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     obs = observe(views, cfg)
+    c_obs = time.process_time()
     pc = cfg.plan
     data = ObjectData(None, 1.0, obs.points, obs.normals, None)
     prepared = PreparedObject(data, obs.points, obs.normals, pc.spacing)
@@ -684,9 +685,13 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
     planner = Planner(gripper, pc, constraints=cons)
     scene = planner.scene(prepared, mass=masses[big][0], com=masses[big][1],
                           clusters=max(pc.clusters, 2 * len(obs.segments)), t0=t0)
-    t_prep = time.perf_counter() - t0
+    t_prep, c_prep = time.perf_counter() - t0, time.process_time()
     result = planner.plan(scene)
-    timing = {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"]}
+    # CPU seconds of this process beside the wall times: on a loaded machine they say
+    # what one core needs
+    timing = {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"],
+              "observe_cpu_s": c_obs - c0, "preprocess_cpu_s": c_prep - c0,
+              "plan_cpu_s": time.process_time() - c_prep}
     result = replace(result, grasps=_rank(result, cfg), timing=timing)
     return CellPlan(result, obs.table, obs.segments, obs.viewpoints, approach, cfg, timing)
 
