@@ -5,8 +5,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._fitting_kernels import solve_spd
-
 
 @numba.njit(cache=True)
 def smallest_eigenvector(a00, a01, a02, a11, a12, a22):  # type: ignore[no-untyped-def]
@@ -60,18 +58,56 @@ def smallest_eigenvector(a00, a01, a02, a11, a12, a22):  # type: ignore[no-untyp
 
 
 @numba.njit(cache=True)
-def local_surfaces(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def]
+def _cholesky_solve6(H, g, L, y, inv):  # type: ignore[no-untyped-def]
+    """First component of the solution of ``H x = g`` (6 x 6, symmetric positive
+    semi-definite; :func:`isfgrasp._fitting_kernels.solve_spd` without allocations: a
+    Cholesky with a tiny relative damping, rank-deficient directions get a zero
+    component; buffers ``L``, ``y``, ``inv``)."""
+    n = 6
+    tr = 0.0
+    for i in range(n):
+        tr += H[i, i]
+    lam = 1e-12 * tr / n + 1e-300
+    for j in range(n):
+        d = H[j, j] + lam
+        for t in range(j):
+            d -= L[j, t] * L[j, t]
+        if d <= lam * 1e-3:
+            d = lam
+        L[j, j] = np.sqrt(d)
+        inv[j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            v = H[i, j]
+            for t in range(j):
+                v -= L[i, t] * L[j, t]
+            L[i, j] = v * inv[j]
+    for i in range(n):
+        v = g[i]
+        for t in range(i):
+            v -= L[i, t] * y[t]
+        y[i] = v * inv[i]
+    for i in range(n - 1, -1, -1):
+        v = y[i]
+        for t in range(i + 1, n):
+            v -= L[t, i] * y[t]
+        y[i] = v * inv[i]
+    return y[0]
+
+
+@numba.njit(cache=True)
+def local_surfaces(p, idx, dist, ok, cut_factor, quadric):  # type: ignore[no-untyped-def]
     """PCA plane and quadric height of every point's neighbourhood.
 
     ``idx``/``dist`` (m, k) are the k nearest neighbours (the point itself first, ``-1``
     for none); a neighbour counts when ``ok`` and within ``cut_factor`` times the distance
     of the point's ``k // 4``-th neighbour (so a neighbourhood straddling a depth jump
-    keeps its own side). The normal ``n`` is the PCA plane's; in the frame ``(t1, t2, n)``
-    at the point, ``w = a + b u + c v + d u^2 + e uv + f v^2`` is fitted to the neighbours
-    by least squares (a second-order moving least squares; with fewer than 10 neighbours
-    the PCA plane through their centroid instead), and ``a`` is the point's height above
-    that surface. Returns the unit normals (m, 3), the heights ``a`` (m,) (the smoothed
-    point is ``p + a n``) and the number of neighbours used (m,).
+    keeps its own side). The normal ``n`` is the PCA plane's. With ``quadric``, in the
+    frame ``(t1, t2, n)`` at the point, ``w = a + b u + c v + d u^2 + e uv + f v^2`` is
+    fitted to the neighbours by least squares (second-order moving least squares; with
+    fewer than 10 neighbours, or an ill-posed fit, the PCA plane through their centroid
+    instead) and ``a`` is the point's height above that surface. Returns the unit normals
+    (m, 3), the heights ``a`` (m,) (the smoothed point is ``p + a n``; zeros without
+    ``quadric``) and the number of neighbours used (m,).
     """
     m, k = idx.shape
     normal = np.empty((m, 3))
@@ -79,18 +115,26 @@ def local_surfaces(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def
     count = np.zeros(m, dtype=np.int64)
     q = max(1, k // 4)
     H = np.empty((6, 6))
+    L = np.empty((6, 6))
     g = np.empty(6)
-    row = np.empty(6)
+    y = np.empty(6)
+    inv = np.empty(6)
+    ex = np.empty(k)
+    ey = np.empty(k)
+    ez = np.empty(k)
     for i in range(m):
         cut = cut_factor * dist[i, q]
-        sx = sy = sz = 0.0
         c = 0
-        for a in range(k):
+        sx = sy = sz = 0.0
+        for a in range(k):  # neighbours relative to the point
             j = idx[i, a]
             if j >= 0 and dist[i, a] <= cut and ok[j]:
-                sx += p[j, 0]
-                sy += p[j, 1]
-                sz += p[j, 2]
+                ex[c] = p[j, 0] - p[i, 0]
+                ey[c] = p[j, 1] - p[i, 1]
+                ez[c] = p[j, 2] - p[i, 2]
+                sx += ex[c]
+                sy += ey[c]
+                sz += ez[c]
                 c += 1
         count[i] = c
         if c == 0:
@@ -98,51 +142,74 @@ def local_surfaces(p, idx, dist, ok, cut_factor):  # type: ignore[no-untyped-def
             continue
         mx, my, mz = sx / c, sy / c, sz / c
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
-        for a in range(k):
-            j = idx[i, a]
-            if j >= 0 and dist[i, a] <= cut and ok[j]:
-                dx, dy, dz = p[j, 0] - mx, p[j, 1] - my, p[j, 2] - mz
-                a00 += dx * dx
-                a01 += dx * dy
-                a02 += dx * dz
-                a11 += dy * dy
-                a12 += dy * dz
-                a22 += dz * dz
+        for b in range(c):
+            dx, dy, dz = ex[b] - mx, ey[b] - my, ez[b] - mz
+            a00 += dx * dx
+            a01 += dx * dy
+            a02 += dx * dz
+            a11 += dy * dy
+            a12 += dy * dz
+            a22 += dz * dz
         nx, ny, nz = smallest_eigenvector(a00, a01, a02, a11, a12, a22)
         normal[i, 0], normal[i, 1], normal[i, 2] = nx, ny, nz
-        plane = (mx - p[i, 0]) * nx + (my - p[i, 1]) * ny + (mz - p[i, 2]) * nz
-        if c < 10:
-            height[i] = plane
+        if not quadric:
             continue
-        # tangent frame
-        if abs(nx) < 0.9:
+        plane = mx * nx + my * ny + mz * nz
+        height[i] = plane
+        if c < 10:
+            continue
+        if abs(nx) < 0.9:  # tangent frame
             tx, ty, tz = 0.0, nz, -ny
         else:
             tx, ty, tz = -nz, 0.0, nx
         tn = np.sqrt(tx * tx + ty * ty + tz * tz)
         tx, ty, tz = tx / tn, ty / tn, tz / tn
-        sx2, sy2, sz2 = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+        bx, by, bz = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
         scale = 1.0 / max(dist[i, c - 1] if dist[i, c - 1] < np.inf else cut, 1e-12)
-        H[:, :] = 0.0
-        g[:] = 0.0
-        for a in range(k):
-            j = idx[i, a]
-            if j >= 0 and dist[i, a] <= cut and ok[j]:
-                dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
-                u = (dx * tx + dy * ty + dz * tz) * scale
-                v = (dx * sx2 + dy * sy2 + dz * sz2) * scale
-                w = dx * nx + dy * ny + dz * nz
-                row[0], row[1], row[2] = 1.0, u, v
-                row[3], row[4], row[5] = u * u, u * v, v * v
-                for r in range(6):
-                    g[r] += row[r] * w
-                    for s in range(r + 1):
-                        H[r, s] += row[r] * row[s]
+        # moments of the monomials (1, u, v, u^2, uv, v^2): 15 distinct sums, and the
+        # right-hand side w times each
+        s1 = su = sv = suu = suv = svv = 0.0
+        suuu = suuv = suvv = svvv = suuuu = suuuv = suuvv = suvvv = svvvv = 0.0
+        gw = gu = gv = guu = guv = gvv = 0.0
+        for b in range(c):
+            u = (ex[b] * tx + ey[b] * ty + ez[b] * tz) * scale
+            v = (ex[b] * bx + ey[b] * by + ez[b] * bz) * scale
+            w = ex[b] * nx + ey[b] * ny + ez[b] * nz
+            uu, uv, vv = u * u, u * v, v * v
+            s1 += 1.0
+            su += u
+            sv += v
+            suu += uu
+            suv += uv
+            svv += vv
+            suuu += uu * u
+            suuv += uu * v
+            suvv += u * vv
+            svvv += vv * v
+            suuuu += uu * uu
+            suuuv += uu * uv
+            suuvv += uu * vv
+            suvvv += uv * vv
+            svvvv += vv * vv
+            gw += w
+            gu += w * u
+            gv += w * v
+            guu += w * uu
+            guv += w * uv
+            gvv += w * vv
+        H[0, 0], H[1, 0], H[2, 0], H[3, 0], H[4, 0], H[5, 0] = s1, su, sv, suu, suv, svv
+        H[1, 1], H[2, 1], H[3, 1], H[4, 1], H[5, 1] = suu, suv, suuu, suuv, suvv
+        H[2, 2], H[3, 2], H[4, 2], H[5, 2] = svv, suuv, suvv, svvv
+        H[3, 3], H[4, 3], H[5, 3] = suuuu, suuuv, suuvv
+        H[4, 4], H[5, 4] = suuvv, suvvv
+        H[5, 5] = svvvv
+        g[0], g[1], g[2], g[3], g[4], g[5] = gw, gu, gv, guu, guv, gvv
         for r in range(6):
-            for s in range(r + 1, 6):
-                H[r, s] = H[s, r]
-        sol = solve_spd(H, g)
-        height[i] = sol[0] if abs(sol[0]) <= 2.0 * abs(plane) + cut else plane
+            for t in range(r + 1, 6):
+                H[r, t] = H[t, r]
+        a0 = _cholesky_solve6(H, g, L, y, inv)
+        if np.isfinite(a0) and abs(a0) <= 2.0 * abs(plane) + cut:
+            height[i] = a0
     return normal, height, count
 
 

@@ -374,7 +374,7 @@ def preprocess_views(
         ok = mean_d <= mean_d.mean() + outlier_std * mean_d.std()
     kn = min(int(k_normals) + 1, k)
     normals, height, count = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
-                                            _CUT_FACTOR)
+                                            _CUT_FACTOR, bool(smooth))
     sel = np.flatnonzero(ok & (count >= 3))  # no plane through fewer than 3 points
     points, normals, view_index = points[sel], normals[sel], view_index[sel]
     if smooth:
