@@ -122,6 +122,34 @@ def quality(mesh: trimesh.Trimesh, raw: np.ndarray, prep, rng) -> dict[str, floa
     }
 
 
+def cylinder_check() -> dict[str, float]:
+    """Quality against analytic truth: a cylinder of radius 10 mm lying on the table (its
+    axis along x), the same camera and noise; normals against the exact radial direction,
+    points against the exact radius (the middle 10 cm, away from the caps)."""
+    R = 0.01
+    cyl = trimesh.creation.cylinder(radius=R, height=0.12, sections=256)
+    cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    cyl.apply_translation((0, 0, R))
+    cam = orbit_camera((0, 0, 0.01), 0.4, 45.0, 30.0)
+    view = view_from_depth(render_depth(cyl, cam, noise_std=NOISE))
+    out: dict[str, float] = {}
+    for smooth in (False, True):
+        prep = preprocess_views(view, smooth=smooth)
+        P = prep.points
+        core = np.abs(P[:, 0]) < 0.05
+        radial = P[core][:, 1:] - [0.0, R]
+        r = np.linalg.norm(radial, axis=1)
+        truth = np.column_stack([np.zeros(len(r)), radial / r[:, None]])
+        angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", prep.normals[core], truth),
+                                             -1, 1)))
+        key = "prepared" if smooth else "raw"
+        out[f"radial_rms_{key}_mm"] = float(np.sqrt(np.mean((r - R) ** 2)) * 1e3)
+        out["normal_error_median_deg"] = float(np.median(angle))
+        out["normal_error_p90_deg"] = float(np.percentile(angle, 90))
+        out["normals_flipped_pct"] = float(100 * np.mean(angle > 90))
+    return out
+
+
 def load() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
@@ -183,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         per_object.append(row)
         print(row, flush=True)
 
+    cylinder = cylinder_check()
+    print(cylinder, flush=True)
     load_end = load()
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "python": sys.version.split()[0], "machine": platform.machine(),
@@ -190,8 +220,8 @@ def main(argv: list[str] | None = None) -> int:
             "threads": 1, "repeats": args.repeats, "noise_std_m": NOISE, "spacing_m": SPACING,
             "camera": "60 deg fov, 0.4 m, elevation 45 deg, azimuth 30 deg"}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "views.json").write_text(json.dumps(
-        {"meta": meta, "sizes": sizes, "objects": per_object}, indent=1) + "\n")
+    doc = {"meta": meta, "sizes": sizes, "objects": per_object, "cylinder": cylinder}
+    (args.out / "views.json").write_text(json.dumps(doc, indent=1) + "\n")
     lines = [
         "# Camera views: rendering and preprocessing",
         "",
@@ -232,6 +262,18 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['object_rms_prepared_mm']:.3f} | {r['normal_error_median_deg']:.1f} / "
             f"{r['normal_error_p90_deg']:.1f} | {r['normals_flipped_pct']:.1f} | "
             f"{r['table_rms_raw_mm']:.3f} -> {r['table_rms_prepared_mm']:.3f} |")
+    c = cylinder
+    lines += [
+        "",
+        "Object figures are against the true mesh: distance of points within 3 mm of it "
+        "(higher than 4 mm above the table) to the surface, and the angle of each normal to the "
+        "nearest face's normal (on these scanned meshes that includes detail finer than the "
+        "20-neighbour scale, about 4 mm). Against analytic truth, a 10 mm radius cylinder "
+        "lying on the table in the same view: radial RMS "
+        f"{c['radial_rms_raw_mm']:.3f} mm raw -> {c['radial_rms_prepared_mm']:.3f} mm "
+        f"prepared, normal error median {c['normal_error_median_deg']:.1f} deg, p90 "
+        f"{c['normal_error_p90_deg']:.1f} deg, {c['normals_flipped_pct']:.1f} % flipped.",
+    ]
     cpu = sorted(r["preprocess_cpu_s"] for r in per_object)
     lines += ["", f"Median preprocessing of a 640x480 view: {np.median(cpu):.3f} s CPU "
               f"(max {cpu[-1]:.3f} s); target 0.5 s on one core.", ""]

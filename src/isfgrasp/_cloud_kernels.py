@@ -317,3 +317,17 @@ def grid_knn(p, order, cell_keys, cell_start, cell_xyz, dims, radius, k, need, i
             for t in range(found, k):
                 idx[i, t] = -1
                 dist[i, t] = np.inf
+
+
+@numba.njit(cache=True)
+def mean_capped(dist, k, cap):  # type: ignore[no-untyped-def]
+    """Per row, the mean of ``min(dist[:, 1:k + 1], cap)`` (the point itself, column 0,
+    left out; missing neighbours, ``inf``, count as ``cap``)."""
+    m = dist.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for a in range(1, k + 1):
+            s += min(dist[i, a], cap)
+        out[i] = s / k
+    return out

@@ -36,7 +36,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from . import _pointcloud_io as pio
-from ._cloud_kernels import grid_knn, local_surfaces
+from ._cloud_kernels import grid_knn, local_surfaces, mean_capped
 from .camera import PLY_COMMENT, DepthImage, check_pose, depth_to_points
 from .errors import InputError, ObjectFormatError
 from .objects import Units, _resolve_scale, voxel_downsample
@@ -370,7 +370,7 @@ def preprocess_views(
     ok = np.ones(len(points), dtype=bool)
     if outlier_k > 0:
         ko = int(outlier_k)
-        mean_d = np.minimum(dist[:, 1:ko + 1], 4 * radius).mean(axis=1)
+        mean_d = mean_capped(dist, ko, 4 * radius)
         ok = mean_d <= mean_d.mean() + outlier_std * mean_d.std()
     kn = min(int(k_normals) + 1, k)
     normals, height, count = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
@@ -388,15 +388,15 @@ def preprocess_views(
                      view_index=view_index, spacing=float(spacing))
 
 
-def neighbours(points: Array, radius: float, k: int) -> tuple[NDArray[np.int64], Array]:
+def neighbours(points: Array, radius: float, k: int) -> tuple[NDArray[np.int32], Array]:
     """The ``k`` nearest neighbours of every point (the point itself first) within
     ``radius``, or within 2 or 4 times ``radius`` for points that find fewer than ``k // 2``
     there (a cloud sparser than the voxels): ``idx`` (m, k), ``-1`` where fewer lie within
     the last radius tried, and ``dist`` (m, k), ``inf`` there. A grid of cells of edge
     ``radius``; each point scans the 27 cells around its own."""
     p = np.ascontiguousarray(points, dtype=np.float64)
-    idx = np.full((len(p), k), -1, dtype=np.int64)
-    dist = np.full((len(p), k), np.inf)
+    idx = np.empty((len(p), k), dtype=np.int32)  # every row is written by the first pass
+    dist = np.empty((len(p), k))
     need = np.ones(len(p), dtype=bool)
     for factor in (1.0, 2.0, 4.0):
         r = radius * factor
