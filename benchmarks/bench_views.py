@@ -35,7 +35,7 @@ import trimesh  # noqa: E402
 
 from isfgrasp._cloud_kernels import local_surfaces  # noqa: E402
 from isfgrasp.camera import orbit_camera, render_depth  # noqa: E402
-from isfgrasp.objects import voxel_downsample  # noqa: E402
+from isfgrasp.objects import _outward_faces, voxel_downsample  # noqa: E402
 from isfgrasp.views import neighbours, preprocess_views, view_from_depth  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -46,8 +46,12 @@ SPACING = 0.0015
 
 def resting_mesh(path: Path, scale: float) -> trimesh.Trimesh:
     """The mesh in metres, its oriented bounding box axis-aligned with the thinnest side
-    vertical, centred over the origin and standing on ``z = 0``."""
+    vertical, centred over the origin and standing on ``z = 0``; faces wound outward as
+    the planner winds them (some shared meshes are wound inward)."""
     mesh = trimesh.load(path, force="mesh", process=True)
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    mesh = trimesh.Trimesh(v, _outward_faces(v, np.asarray(mesh.faces, dtype=np.int64)),
+                           process=False)
     mesh.apply_scale(scale)
     mesh.apply_obb()
     ext = mesh.extents
