@@ -320,14 +320,19 @@ def grid_knn(p, order, cell_keys, cell_start, cell_xyz, dims, radius, k, need, i
 
 
 @numba.njit(cache=True)
-def mean_capped(dist, k, cap):  # type: ignore[no-untyped-def]
+def mean_capped(dist, k, cap, radius):  # type: ignore[no-untyped-def]
     """Per row, the mean of ``min(dist[:, 1:k + 1], cap)`` (the point itself, column 0,
-    left out; missing neighbours, ``inf``, count as ``cap``)."""
+    left out; missing neighbours, ``inf``, count as ``cap``) and how many of those
+    ``k`` lie within ``radius``."""
     m = dist.shape[0]
     out = np.empty(m)
+    within = np.zeros(m, dtype=np.int64)
     for i in range(m):
         s = 0.0
+        c = 0
         for a in range(1, k + 1):
             s += min(dist[i, a], cap)
+            c += dist[i, a] <= radius
         out[i] = s / k
-    return out
+        within[i] = c
+    return out, within
