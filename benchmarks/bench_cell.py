@@ -165,7 +165,7 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], samples: int) -> list[dict[str, Any]]:
+            views: list[int], samples: int, save: Any) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
@@ -182,25 +182,32 @@ def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: i
             doc["views"] = v
             doc["wall_s"] = time.perf_counter() - t0
             out.append(doc)
+            save(out)
             print(f"scene {s} ({n} parts), {v} view(s): cleared {report.cleared} in "
                   f"{len(report.attempts)} attempts", flush=True)
     return out
 
 
-def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]], meta: dict[str, Any]
-             ) -> str:
+def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
+             metas: dict[str, dict[str, Any]]) -> str:
     lines = ["# The robot cell in MuJoCo", "",
-             f"Machine: {meta['machine']}; load at start {meta['load_start']}, at end "
-             f"{meta['load_end']}. Command: `{meta['command']}`; wall time "
-             f"{meta['total_s']:.0f} s.", "",
              "Gripper groove-y10, grip force 10 N, friction 0.5; plan_cell with the table "
-             f"given, {meta['samples']} samples, seed 0; each part in its most probable "
-             "stable pose (trimesh compute_stable_poses); cameras 640 x 480, 60 deg, 0.4 m, "
-             "45 deg elevation, 0.5 mm noise, azimuths "
-             f"{', '.join(str(a) for a in meta['azimuths'])} (two views: and the opposite "
-             "azimuth). Top-1 grasp executed: pre-grasp, straight approach, close, lift "
-             "10 cm.", ""]
+             "given, seed 0; cameras 640 x 480, 60 deg, 0.4 m, 45 deg elevation, 0.5 mm "
+             "noise (two views: the second at the opposite azimuth). The top grasp is "
+             "executed in MuJoCo against the true mesh: pre-grasp, straight approach, close, "
+             "lift 10 cm.", ""]
+    for section, meta in metas.items():
+        lines += [f"Run ({section}): {meta['machine']}; load at start {meta['load_start']}, "
+                  f"at end {meta['load_end']}. Command: `{meta['command']}`; wall time "
+                  f"{meta['total_s']:.0f} s; {meta['samples']} samples; azimuths "
+                  f"{', '.join(f'{a:g}' for a in meta['azimuths'])}.", ""]
+    for r in rows:
+        if r.get("error"):
+            lines += [f"- {r['object']}: not measured ({r['error']})"]
+    rows = [r for r in rows if r.get("runs")]
     if rows:
+        lines += ["Single parts: each in its most probable stable pose (trimesh "
+                  "compute_stable_poses), lying still 0.3 s in MuJoCo first.", ""]
         lines += ["## Single parts: top-1 holds", "", "| | holds | target |", "|---|---|---|"]
         for mode, target in (("1 view", "80 %"), ("2 views", "90 %"), ("mesh", "-")):
             ok, n = _rate(rows, mode)
@@ -276,23 +283,36 @@ def main() -> None:
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
+    out = args.out / "cell.json"
+
+    def save(section: str, value: list[dict[str, Any]]) -> None:
+        """Update this run's section of cell.json (a run of the other section may be
+        going on beside it: its section is kept) and rewrite cell.md from both."""
+        meta["total_s"] = time.perf_counter() - t0
+        meta["load_end"] = _load()
+        doc = json.loads(out.read_text()) if out.is_file() else {}
+        doc[section] = value
+        doc.setdefault("meta", {})[section] = dict(meta)
+        atomic_write_text(out, json.dumps(_clean(doc), indent=1, allow_nan=False) + "\n")
+        metas = doc["meta"]
+        atomic_write_text(args.out / "cell.md", markdown(doc.get("single", []),
+                                                         doc.get("clutter", []), metas))
+
     rows: list[dict[str, Any]] = []
     if not args.skip_single:
         for obj in objects:
-            row = single(gripper, obj, shared, azimuths, args.samples)
+            try:
+                row = single(gripper, obj, shared, azimuths, args.samples)
+            except Exception as exc:  # one object must not stop the benchmark
+                row = {"object": obj["name"], "error": f"{type(exc).__name__}: {exc}",
+                       "runs": []}
             rows.append(row)
             print(obj["name"], [(r["mode"], r.get("kind")) for r in row["runs"]], flush=True)
-    scenes: list[dict[str, Any]] = []
+            save("single", rows)
     if not args.skip_clutter:
-        scenes = clutter(gripper, objects, shared, args.scenes,
-                         [int(v) for v in args.clutter_views.split(",")], args.samples)
-    meta["total_s"] = time.perf_counter() - t0
-    meta["load_end"] = _load()
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "cell.json", json.dumps(
-        _clean({"meta": meta, "single": rows, "clutter": scenes}), indent=1,
-        allow_nan=False) + "\n")
-    atomic_write_text(args.out / "cell.md", markdown(rows, scenes, meta))
+        clutter(gripper, objects, shared, args.scenes,
+                [int(v) for v in args.clutter_views.split(",")], args.samples,
+                lambda scenes: save("clutter", scenes))
 
 
 if __name__ == "__main__":
