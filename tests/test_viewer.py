@@ -307,11 +307,12 @@ def test_browser_robot_cell_table_pregrasp_and_cloud(tmp_path: Path, cylinder: P
     cloud = tmp_path / "cloud.xyz"
     np.savetxt(cloud, 1e3 * np.column_stack([RADIUS * np.cos(a), RADIUS * np.sin(a), z]))
     doc = grasps_file(tmp_path / "cell.json", cloud, gripper_toml,
-                      [entry(1, grasp_pose(+1), Q_TOUCH, pregrasp_pose=pre.tolist())],
+                      [entry(1, grasp_pose(+1), Q_TOUCH, pregrasp_pose=pre.tolist(),
+                             open_joints={"finger_joint": Q_OPEN})],
                       scene={"table": [0.0, 0.0, -2.0, -0.06],  # z = -0.03, scaled, flipped
                              "viewpoints": [[0.0, -0.3, 0.3]]})
-    data = json.loads(doc.read_text())
-    data["object"]["scale"] = 0.001
+    data = json.loads(doc.read_text())  # as the cell writes it: the clouds as views
+    data["object"] = {"path": None, "views": [cloud.name], "scale": 0.001}
     doc.write_text(json.dumps(data))
     html = tmp_path / "cell.html"
     assert main(["view", str(doc), "-o", str(html)]) == 0
@@ -320,6 +321,11 @@ def test_browser_robot_cell_table_pregrasp_and_cloud(tmp_path: Path, cylinder: P
     # the plane normalised and turned to the cameras' side: z = -30 mm, up +z
     assert vd["scene"]["table"]["plane"] == pytest.approx([0.0, 0.0, 1.0, 30.0])
     assert vd["view"]["up"] == pytest.approx([0.0, 0.0, 1.0])
+    # the pre-grasp hand at the open joints: left finger at +15 mm along the closing axis
+    names = [link["name"] for link in vd["links"]]
+    ghost = np.frombuffer(base64.b64decode(vd["grasps"][0]["pregrasp"]), "<f4").reshape(-1, 4, 4)
+    np.testing.assert_allclose(ghost[names.index("finger_left")].T[:3, 3],
+                               [80.0, 1e3 * Q_OPEN, 15.0], atol=1e-3)
     img = screenshot(html, "grasp=1&az=-90&el=30&panel=0", tmp_path / "cell.png")
     project = camera(vd, -90.0, 30.0)
     ghost_palm = project((0.09, 0.0, 0.015))

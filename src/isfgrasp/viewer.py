@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import GraspFileError, InputError
+from .errors import GraspFileError, InputError, ObjectFormatError
 
 if TYPE_CHECKING:
     from .gripper import Gripper
@@ -48,6 +48,8 @@ Array = NDArray[np.float64]
 VIEWER_FORMAT = "isfgrasp.viewer/1"
 #: Camera defaults (degrees); the page reads them from the data, the hash overrides them.
 AZIMUTH_DEG, ELEVATION_DEG, FOV_DEG = -60.0, 25.0, 30.0
+#: Cloud points this close to the table (m) are drawn as table, and not framed as the part.
+TABLE_BAND = 0.003
 
 
 def _b64(a: NDArray[Any], dtype: str) -> str:
@@ -184,9 +186,10 @@ def _camera_segments(viewpoints_mm: Array, target_mm: Array, size: float) -> Arr
     return np.array(segments, dtype=np.float64).reshape(-1, 3)
 
 
-def _object_geometry(obj: ObjectData, *, max_faces: int, max_points: int
-                     ) -> tuple[dict[str, Any], Array]:
-    """The part for drawing (mm) and the points its distances are measured to (m)."""
+def _object_geometry(obj: ObjectData, *, max_faces: int, max_points: int,
+                     plane: Array | None = None) -> tuple[dict[str, Any], Array]:
+    """The part for drawing (mm) and the points its distances are measured to (m); a
+    cloud's points within :data:`TABLE_BAND` of the table ``plane`` are flagged."""
     from ._drawing import decimate
     from .objects import voxel_downsample
     from .planner import dense_surface_samples
@@ -206,8 +209,45 @@ def _object_geometry(obj: ObjectData, *, max_faces: int, max_points: int
         logger.info("drawing %d of the cloud's %d points (voxel %.3g m)", len(shown),
                     len(pts), spacing)
     data = {"kind": "cloud", "positions": _b64(shown * 1e3, "<f4"), "indices": None,
-            "count": int(len(shown)), "total": int(len(pts))}
+            "count": int(len(shown)), "total": int(len(pts)), "on_table": None}
+    if plane is not None:
+        data["on_table"] = _b64(np.abs(shown @ plane[:3] + plane[3]) <= TABLE_BAND, "u1")
     return data, pts
+
+
+def _load_views(record: dict[str, Any], scale: float | None, base: Path,
+                source: str, viewpoints: Array) -> tuple[ObjectData, str]:
+    """The clouds of a robot-cell grasps file (``object.views``, world frame, one per
+    viewpoint), fused into one cloud; with its display name."""
+    from .objects import object_from_points
+    from .views import load_view
+
+    factor = record.get("scale", 1.0) if scale is None else scale
+    if isinstance(factor, bool) or not isinstance(factor, int | float) or not (
+            math.isfinite(factor) and factor > 0):
+        raise GraspFileError(f"object scale must be a positive number, got {factor!r}",
+                             path=source, field="object.scale", fix="pass --scale S")
+    views = record["views"]
+    if not views:
+        raise GraspFileError("lists no cloud", path=source, field="object.views",
+                             fix="pass the object (--object PATH)")
+    points = []
+    for i, recorded in enumerate(views):
+        field = f"object.views[{i}]"
+        if not isinstance(recorded, str) or not recorded:
+            raise GraspFileError(f"must be a file path, got {recorded!r}", path=source,
+                                 field=field, fix="pass the object (--object PATH)")
+        p = Path(recorded).expanduser()
+        if not p.is_absolute():
+            p = base / p
+        if not p.is_file():
+            raise ObjectFormatError(f"the cloud {str(p)!r} recorded in the grasps file does "
+                                    "not exist", path=source, field=field,
+                                    fix="pass the object (--object PATH)")
+        vp = viewpoints[i] if i < len(viewpoints) else None
+        points.append(load_view(p, viewpoint=vp, scale=float(factor)).points)
+    name = Path(views[0]).name + (f" (+{len(views) - 1} views)" if len(views) > 1 else "")
+    return object_from_points(np.vstack(points)), name
 
 
 def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLike[str] | None
@@ -264,8 +304,21 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
     viewpoints = _viewpoints(scene.get("viewpoints"), source)
 
     g, _ = resolve_gripper(gripper, doc, base)
-    path, factor = _resolve_object(object_path, scale, doc, base, source)
-    obj = load_object(path, scale=factor)
+    record = doc["object"] if isinstance(doc.get("object"), dict) else {}
+    if object_path is None and isinstance(record.get("views"), list):
+        obj, part_name = _load_views(record, scale, base, source, viewpoints)
+    else:
+        path, factor = _resolve_object(object_path, scale, doc, base, source)
+        obj, part_name = load_object(path, scale=factor), Path(path).name
+    frame_points = obj.points
+    if plane is not None:
+        # the table's up side: where the cameras are, else where the part's points are
+        probe = viewpoints.mean(axis=0) if len(viewpoints) else obj.points.mean(axis=0)
+        if plane[:3] @ probe + plane[3] < 0:
+            plane = -plane
+        above = obj.points @ plane[:3] + plane[3] > TABLE_BAND
+        if above.any():  # frame the parts, not the whole table a camera saw
+            frame_points = obj.points[above]
     config: dict[str, Any] = doc["config"] if isinstance(doc.get("config"), dict) else {}
     cov_m = config.get("coverage_distance_m", 0.0015)
     if isinstance(cov_m, bool) or not isinstance(cov_m, int | float) or not cov_m > 0:
@@ -280,14 +333,15 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
         q = _joints(e.get("joints"), g, source, f"{where}.joints")
         pre = None
         if e.get("pregrasp_pose") is not None:
-            pre_q = q if e.get("pregrasp_joints") is None else _joints(
-                e.get("pregrasp_joints"), g, source, f"{where}.pregrasp_joints")
+            key = next((k for k in ("open_joints", "pregrasp_joints") if e.get(k) is not None),
+                       None)  # the hand at the pre-grasp: opened, else as at the grasp
+            pre_q = q if key is None else _joints(e.get(key), g, source, f"{where}.{key}")
             pre = (_finite_pose(e.get("pregrasp_pose"), source, f"{where}.pregrasp_pose"),
                    pre_q)
         parsed.append((e, where, T, q, pre))
 
     obj_data, surface_points = _object_geometry(obj, max_faces=max_faces,
-                                                max_points=max_points)
+                                                max_points=max_points, plane=plane)
     surface = SurfaceDistance(surface_points)
     finger_links = {f.link for f in g.fingers}
     link_names = [n for n in g.table.link_names if n in g.link_meshes or n in finger_links]
@@ -303,9 +357,9 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
                 "positions": _b64(f.patch.vertices * 1e3, "<f4"),
                 "indices": _b64(f.patch.faces, "<u4")} for f in g.fingers]
 
-    lo, hi = obj.points.min(axis=0), obj.points.max(axis=0)
+    lo, hi = frame_points.min(axis=0), frame_points.max(axis=0)
     target = 0.5 * (lo + hi)
-    reach = float(np.max(np.linalg.norm(obj.points - target, axis=1)))
+    reach = float(np.max(np.linalg.norm(frame_points - target, axis=1)))
     corners = {n: np.array(np.meshgrid(*zip(*g.link_meshes[n].bounds, strict=True)))
                .reshape(3, -1).T if n in g.link_meshes else np.zeros((1, 3))
                for n in link_names}
@@ -350,10 +404,6 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
     up = np.array([0.0, 0.0, 1.0])
     table = None
     if plane is not None:
-        # the table's up side: where the cameras are, else where the part's centre is
-        probe = viewpoints.mean(axis=0) if len(viewpoints) else target
-        if plane[:3] @ probe + plane[3] < 0:
-            plane = -plane
         up = plane[:3]
         table = _table_geometry(plane, target_mm, radius_mm)
     e1, e2 = _camera_basis(up)
@@ -363,7 +413,7 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
                                       else {})
     return {
         "format": VIEWER_FORMAT,
-        "title": f"{Path(path).name} - {g.name}",
+        "title": f"{part_name} - {g.name}",
         "planned_for": gripper_record.get("name"),
         "object": obj_data, "links": links, "patches": patches, "grasps": shown,
         "total_grasps": len(doc["grasps"]),

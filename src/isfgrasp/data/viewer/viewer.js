@@ -7,6 +7,7 @@
     part: [0.42, 0.58, 0.80], cloud: [0.20, 0.36, 0.62], palm: [0.36, 0.37, 0.40],
     finger: [0.72, 0.74, 0.78], touch: [0.78, 0.0, 0.0], patch: [1.0, 0.55, 0.55],
     ghost: [0.15, 0.65, 0.30], table: [0.80, 0.70, 0.52], grid: [0.45, 0.38, 0.28],
+    tablePoints: [0.62, 0.55, 0.42],
     camera: [0.10, 0.10, 0.10], background: [0.969, 0.969, 0.973]
   };
   var GHOST_ALPHA = 0.35, TABLE_ALPHA = 0.55, SEE_THROUGH_ALPHA = 0.3;
@@ -176,6 +177,14 @@
   var part = data.object.kind === "mesh"
     ? triangles(floats(data.object.positions), uints(data.object.indices), true)
     : points(floats(data.object.positions));
+  if (data.object.on_table) {  // cloud points on the table: table colour, not the part's
+    var onTable = bytes(data.object.on_table), pc = new Float32Array(onTable.length * 3);
+    for (var t = 0; t < onTable.length; t++) {
+      var col = onTable[t] ? COLORS.tablePoints : COLORS.cloud;
+      pc[3 * t] = col[0]; pc[3 * t + 1] = col[1]; pc[3 * t + 2] = col[2];
+    }
+    part.colors = buffer(pc);
+  }
   var links = data.links.map(function (l) {
     var m = triangles(floats(l.positions), uints(l.indices), false);
     m.color = l.finger ? COLORS.finger : COLORS.palm;
@@ -286,7 +295,7 @@
     if (data.object.kind === "mesh") {
       if (!state.seeThrough) draw(gl.TRIANGLES, part, I, camera, COLORS.part, 1, 1);
     } else {
-      draw(gl.POINTS, part, I, camera, COLORS.cloud, 1, -1);
+      draw(gl.POINTS, part, I, camera, COLORS.cloud, 1, -1, part.colors);
     }
     if (grid) draw(gl.LINES, grid, I, camera, COLORS.grid, 1, 0);
     if (cameraLines) draw(gl.LINES, cameraLines, I, camera, COLORS.camera, 1, 0);
