@@ -321,6 +321,12 @@ def test_browser_robot_cell_table_pregrasp_and_cloud(tmp_path: Path, cylinder: P
     # the plane normalised and turned to the cameras' side: z = -30 mm, up +z
     assert vd["scene"]["table"]["plane"] == pytest.approx([0.0, 0.0, 1.0, 30.0])
     assert vd["view"]["up"] == pytest.approx([0.0, 0.0, 1.0])
+    # cloud points within 3 mm of the table are flagged (drawn as table) and not framed
+    shown = np.frombuffer(base64.b64decode(vd["object"]["positions"]), "<f4").reshape(-1, 3)
+    flags = np.frombuffer(base64.b64decode(vd["object"]["on_table"]), np.uint8)
+    np.testing.assert_array_equal(flags.astype(bool), shown[:, 2] <= -27.0)
+    assert vd["view"]["target"][2] == pytest.approx(0.5 * (shown[~flags.astype(bool), 2].min()
+                                                           + 30.0), abs=1e-3)
     # the pre-grasp hand at the open joints: left finger at +15 mm along the closing axis
     names = [link["name"] for link in vd["links"]]
     ghost = np.frombuffer(base64.b64decode(vd["grasps"][0]["pregrasp"]), "<f4").reshape(-1, 4, 4)
