@@ -1,4 +1,5 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate | view``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick | view | batch | report |
+design``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
 input, 1 unexpected failure) and prints one clear line per error.
@@ -27,14 +28,22 @@ DEMO_GRIPPER = "groove-r10"
 
 def resolve_gripper(spec: str) -> tuple[Gripper, str | None]:
     """A ``*.gripper.toml`` path or a built-in name -> (gripper, built-in name or None)."""
-    from .builtin import builtin_gripper_path, builtin_names
     from .gripper import load_gripper
+
+    path = resolve_gripper_path(spec)
+    return load_gripper(path), None if path == Path(spec) else spec
+
+
+def resolve_gripper_path(spec: str) -> Path:
+    """A ``*.gripper.toml`` path or a built-in name -> the ``*.gripper.toml`` path (a
+    built-in's package is generated into the cache once)."""
+    from .builtin import builtin_gripper_path, builtin_names
 
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
-        return load_gripper(p), None
+        return p
     if spec in builtin_names():
-        return load_gripper(builtin_gripper_path(spec)), spec
+        return builtin_gripper_path(spec)
     raise InputError(f"no gripper file '{spec}' and no built-in gripper of that name",
                      field="--gripper",
                      fix=f"give a *.gripper.toml path or one of: {', '.join(builtin_names())}")
@@ -159,6 +168,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--gripper", help="default: the gripper in the grasps file")
     s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
     s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("--object-pose", type=Path, metavar="POSE.json",
+                   help="4x4 object-to-cloud pose (JSON list of 4 rows) placing the true mesh "
+                        "in the grasps' frame; with the file's scene.table the part rests on "
+                        "that table and each grasp runs from its pre-grasp")
     s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
@@ -167,6 +180,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+    from .sim.cli import add_pick_parser
+
+    add_pick_parser(sub)
 
     w = sub.add_parser("view", help="write a self-contained HTML page showing the grasps in 3-D")
     w.add_argument("grasps", type=Path, help="grasps file written by 'isfgrasp plan'")
@@ -176,6 +192,9 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--gripper", help="default: the gripper in the grasps file")
     w.add_argument("--top", type=int, help="show only the first N grasps (default: all)")
 
+    from .batch_cli import add_batch_commands
+
+    add_batch_commands(sub)
     for parser in (ap, *sub.choices.values()):
         accept_negative_numbers(parser)
     return ap
@@ -202,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
             from .sim.cli import simulate_command
 
             return simulate_command(args)
+        if args.command == "pick":
+            from .sim.cli import pick_command
+
+            return pick_command(args)
         if args.command == "view":
             from .viewer import write_viewer
 
@@ -209,6 +232,10 @@ def main(argv: list[str] | None = None) -> int:
                                scale=args.scale, gripper=args.gripper, top=args.top)
             print(f"viewer written to {out} (open it in a browser)")
             return 0
+        if args.command in ("batch", "report", "design"):
+            from .batch_cli import run_batch_command
+
+            return run_batch_command(args)
         if args.command == "demo":
             return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
                              samples=args.samples, clusters=args.clusters, seed=args.seed,
