@@ -81,7 +81,9 @@ def timed_run(parts: list[Path], workers: int, settings: BatchSettings, store: P
     def mean(col: str) -> float:
         return float(np.mean([r[col] or 0.0 for r in rows]))
 
+    cpu = float(sum(r["cpu_s"] or 0.0 for r in rows))
     return {"workers": workers, "pairs": n, "failed": res.failed, "wall_s": res.wall_s,
+            "worker_cpu_s": cpu, "cores_used": cpu / res.wall_s, "cpu_per_pair_s": cpu / n,
             "pairs_per_min": 60.0 * n / res.wall_s, "cluster_startup_s": startup,
             "store_write_s": res.write_s, "store_write_share": res.write_s / res.wall_s,
             "per_pair_s": {"gripper": mean("gripper_s"), "prepare": mean("prepare_s"),
@@ -188,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     def agg(w: int) -> dict:
         rs = [x for x in runs if x["workers"] == w]
         return {"pairs_per_min": statistics.mean(x["pairs_per_min"] for x in rs),
+                "cpu_per_pair_s": statistics.mean(x["cpu_per_pair_s"] for x in rs),
+                "cores_used": statistics.mean(x["cores_used"] for x in rs),
                 "store_write_share": max(x["store_write_share"] for x in rs),
                 "per_pair_s": {k: statistics.mean(x["per_pair_s"][k] for x in rs)
                                for k in rs[0]["per_pair_s"]}}
@@ -204,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
            "runs": runs, "simulate_run": sim, "resume": resume, "scheduler": sched,
            "summary": {"pairs_per_min_1": one["pairs_per_min"],
                        "pairs_per_min_2": two["pairs_per_min"], "speedup_2_over_1": speedup,
+                       "cores_used_1": one["cores_used"], "cores_used_2": two["cores_used"],
+                       "cpu_per_pair_s_1": one["cpu_per_pair_s"],
+                       "cpu_per_pair_s_2": two["cpu_per_pair_s"],
+                       "cpu_efficiency_2_over_1": one["cpu_per_pair_s"] / two["cpu_per_pair_s"],
                        "max_store_write_share": max(x["store_write_share"] for x in runs),
                        "resume_s_1000": resume["resume_s"], "per_pair_s_1_worker": cost,
                        "simulate_per_pair_s": sim_s,
@@ -236,18 +244,24 @@ def markdown(doc: dict) -> str:
         "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
         "started before timing.",
         "",
-        "| run | workers | pairs/min | wall s | store writes | cluster start s | load before "
-        "| load after |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | workers | pairs/min | wall s | cores the workers got | worker CPU s per pair "
+        "| store writes | cluster start s | load before | load after |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for i, x in enumerate(doc["runs"]):
-        lines.append(f"| {i + 1} | {x['workers']} | {x['pairs_per_min']:.1f} | "
-                     f"{x['wall_s']:.1f} | {100 * x['store_write_share']:.2f} % | "
+        lines.append(f"| {i + 1} | {x['workers']} | {x['pairs_per_min']:.2f} | "
+                     f"{x['wall_s']:.1f} | {x['cores_used']:.2f} | {x['cpu_per_pair_s']:.2f} | "
+                     f"{100 * x['store_write_share']:.2f} % | "
                      f"{x['cluster_startup_s']:.1f} | {x['load_before']} | {x['load_after']} |")
     lines += [
         "",
         f"- 2 workers / 1 worker: **{s['speedup_2_over_1']:.2f}x** "
-        f"({s['pairs_per_min_2']:.1f} vs {s['pairs_per_min_1']:.1f} pairs/min; target >= 1.8x).",
+        f"({s['pairs_per_min_2']:.2f} vs {s['pairs_per_min_1']:.2f} pairs/min; target >= 1.8x). "
+        f"The workers got {s['cores_used_2']:.2f} cores with 2 workers and "
+        f"{s['cores_used_1']:.2f} with 1 on this shared machine; CPU seconds per pair "
+        f"{s['cpu_per_pair_s_2']:.2f} (2 workers) vs {s['cpu_per_pair_s_1']:.2f} (1): "
+        f"per-CPU efficiency {s['cpu_efficiency_2_over_1']:.2f}, i.e. on two free cores "
+        f"about {2 * s['cpu_efficiency_2_over_1']:.2f}x.",
         f"- Per pair (1-worker runs, mean): gripper load {c['gripper']:.3f} s (once per worker "
         f"and gripper, then cached), prepare {c['prepare']:.3f} s, plan {c['plan']:.3f} s"
         + (f"; simulate (top grasp, lift-and-shake with force margin, "

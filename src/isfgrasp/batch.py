@@ -227,6 +227,7 @@ def run_pair(task: PairTask) -> PairRecord:
     timing: dict[str, float] = {}
     summary: dict[str, Any] = {}
     gripper_name = Path(task.gripper_spec).name.removesuffix(".gripper.toml")
+    cpu0 = time.process_time()
     try:
         t0 = time.perf_counter()
         gripper, cached = _cached_gripper(task)
@@ -234,6 +235,7 @@ def run_pair(task: PairTask) -> PairRecord:
         summary["gripper_cached"] = cached
         timing["gripper_s"] = 0.0 if cached else time.perf_counter() - t0
         grasps = _plan_pair(task, gripper, timing, summary)
+        timing["cpu_s"] = time.process_time() - cpu0
         return PairRecord(gripper=gripper_name, status="ok", summary=summary, timing=timing,
                           grasps=grasps, **base)
     except (IsfgraspError, OSError) as e:

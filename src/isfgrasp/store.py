@@ -60,6 +60,7 @@ CREATE TABLE IF NOT EXISTS pairs (
     prepare_s          REAL,
     plan_s             REAL,
     simulate_s         REAL,
+    cpu_s              REAL,
     worker             TEXT,
     finished_at        REAL NOT NULL,
     summary_json       TEXT,
@@ -247,9 +248,9 @@ class Store:
                     " part_name, gripper, gripper_spec, status, error, samples, collision_free,"
                     " executable, object_mass_kg, best_fit_error_mm, best_coverage,"
                     " best_hold_force_n, sim_tested, sim_held, sim_top1_success,"
-                    " sim_top1_margin_n, gripper_s, prepare_s, plan_s, simulate_s, worker,"
+                    " sim_top1_margin_n, gripper_s, prepare_s, plan_s, simulate_s, cpu_s, worker,"
                     " finished_at, summary_json)"
-                    " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                    " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                     (k.part_digest, k.gripper_digest, k.settings_digest, rec.part_path,
                      rec.part_name, rec.gripper, rec.gripper_spec, rec.status, rec.error,
                      s.get("samples"), s.get("collision_free"), s.get("executable"),
@@ -257,7 +258,7 @@ class Store:
                      s.get("best_coverage"), s.get("best_hold_force_n"),
                      s.get("sim_tested"), s.get("sim_held"), s.get("sim_top1_success"),
                      s.get("sim_top1_margin_n"), t.get("gripper_s"), t.get("prepare_s"),
-                     t.get("plan_s"), t.get("simulate_s"), rec.worker, time.time(),
+                     t.get("plan_s"), t.get("simulate_s"), t.get("cpu_s"), rec.worker, time.time(),
                      json.dumps(s, sort_keys=True)))
             except sqlite3.IntegrityError:
                 self.db.execute("ROLLBACK")
