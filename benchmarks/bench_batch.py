@@ -165,7 +165,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", type=int, default=6, help="shared objects used (default 6)")
     ap.add_argument("--sim-parts", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results")
+    ap.add_argument("--from-json", type=Path, help="only re-render batch.md from this json")
     args = ap.parse_args(argv)
+    if args.from_json:
+        doc = json.loads(args.from_json.read_text())
+        doc["summary"] = summarize(doc)
+        (args.out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
+        (args.out / "batch.md").write_text(markdown(doc) + "\n")
+        print(markdown(doc))
+        return 0
     settings = BatchSettings(samples=args.samples, seed=0)
     tmp = Path(tempfile.mkdtemp(prefix="bench-batch-"))
     parts = scaled_parts(args.shared, tmp)[:args.parts]
@@ -187,46 +195,49 @@ def main(argv: list[str] | None = None) -> int:
     sched = scheduler_overhead()
     print(json.dumps(sched))
 
-    def agg(w: int) -> dict:
-        rs = [x for x in runs if x["workers"] == w]
-        return {"pairs_per_min": statistics.mean(x["pairs_per_min"] for x in rs),
-                "cpu_per_pair_s": statistics.mean(x["cpu_per_pair_s"] for x in rs),
-                "cores_used": statistics.mean(x["cores_used"] for x in rs),
-                "store_write_share": max(x["store_write_share"] for x in rs),
-                "per_pair_s": {k: statistics.mean(x["per_pair_s"][k] for x in rs)
-                               for k in rs[0]["per_pair_s"]}}
-
-    one, two = agg(1), agg(2)
-    speedup = two["pairs_per_min"] / one["pairs_per_min"]
-    cost = one["per_pair_s"]
-    worker_s = cost["gripper"] + cost["prepare"] + cost["plan"]
-    sim_s = sim["per_pair_s"]["simulate"] if sim else None
-    write_pp = resume["write_per_pair_s"]
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "platform": platform.platform()},
            "parts": len(parts), "grippers": GRIPPERS, "settings": settings.as_dict(),
-           "runs": runs, "simulate_run": sim, "resume": resume, "scheduler": sched,
-           "summary": {"pairs_per_min_1": one["pairs_per_min"],
-                       "pairs_per_min_2": two["pairs_per_min"], "speedup_2_over_1": speedup,
-                       "cores_used_1": one["cores_used"], "cores_used_2": two["cores_used"],
-                       "cpu_per_pair_s_1": one["cpu_per_pair_s"],
-                       "cpu_per_pair_s_2": two["cpu_per_pair_s"],
-                       "cpu_efficiency_2_over_1": one["cpu_per_pair_s"] / two["cpu_per_pair_s"],
-                       "max_store_write_share": max(x["store_write_share"] for x in runs),
-                       "resume_s_1000": resume["resume_s"], "per_pair_s_1_worker": cost,
-                       "simulate_per_pair_s": sim_s,
-                       "cluster_100_pairs_per_hour_plan": 100 * 3600 / worker_s,
-                       "cluster_100_pairs_per_hour_sim":
-                           None if sim_s is None else 100 * 3600 / (worker_s + sim_s),
-                       "client_write_limit_pairs_per_hour": 3600 / write_pp,
-                       "serial_per_pair_s": write_pp + sched["per_task_s"],
-                       "serial_limit_pairs_per_hour":
-                           3600 / (write_pp + sched["per_task_s"])}}
+           "nice": os.nice(0), "runs": runs, "simulate_run": sim, "resume": resume,
+           "scheduler": sched}
+    doc["summary"] = summarize(doc)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
     (args.out / "batch.md").write_text(markdown(doc) + "\n")
     print(markdown(doc))
     return 0
+
+
+def summarize(doc: dict) -> dict:
+    """The figures, from the raw measurements of ``doc``."""
+    runs, sim, resume, sched = doc["runs"], doc["simulate_run"], doc["resume"], doc["scheduler"]
+
+    def agg(w: int) -> dict:
+        rs = [x for x in runs if x["workers"] == w]
+        return {"pairs_per_min": statistics.mean(x["pairs_per_min"] for x in rs),
+                "cpu_per_pair_s": statistics.mean(x["cpu_per_pair_s"] for x in rs),
+                "cores_used": statistics.mean(x["cores_used"] for x in rs),
+                "per_pair_s": {k: statistics.mean(x["per_pair_s"][k] for x in rs)
+                               for k in rs[0]["per_pair_s"]}}
+
+    one, two = agg(1), agg(2)
+    # a dedicated core spends a pair's CPU seconds in wall time (one thread per worker)
+    worker_s = one["cpu_per_pair_s"]
+    sim_s = sim["cpu_per_pair_s"] if sim else None
+    serial = resume["write_per_pair_s"] + sched["per_task_s"]
+    per_hour = 100 * 3600 / worker_s
+    return {"pairs_per_min_1": one["pairs_per_min"], "pairs_per_min_2": two["pairs_per_min"],
+            "speedup_2_over_1": two["pairs_per_min"] / one["pairs_per_min"],
+            "cores_used_1": one["cores_used"], "cores_used_2": two["cores_used"],
+            "cpu_per_pair_s_1": one["cpu_per_pair_s"], "cpu_per_pair_s_2": two["cpu_per_pair_s"],
+            "cpu_efficiency_2_over_1": one["cpu_per_pair_s"] / two["cpu_per_pair_s"],
+            "max_store_write_share": max(x["store_write_share"] for x in runs),
+            "resume_s_1000": resume["resume_s"], "per_pair_s_1_worker": one["per_pair_s"],
+            "simulate_cpu_per_pair_s": sim_s,
+            "cluster_100_pairs_per_hour_plan": per_hour,
+            "cluster_100_pairs_per_hour_sim": None if sim_s is None else 100 * 3600 / sim_s,
+            "serial_per_pair_s": serial, "serial_limit_pairs_per_hour": 3600 / serial,
+            "client_busy_at_100_workers": per_hour * serial / 3600}
 
 
 def markdown(doc: dict) -> str:
@@ -240,7 +251,8 @@ def markdown(doc: dict) -> str:
         f"{len(doc['grippers'])} grippers "
         f"({', '.join(doc['grippers'])}) = {doc['runs'][0]['pairs']} pairs per run, "
         f"{doc['settings']['samples']} samples, seed 0; {doc['machine']['cpus']}-core machine "
-        "shared with other jobs (load average 1/5/15 min before and after each run below). "
+        "shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
+        "before and after each run below). "
         "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
         "started before timing.",
         "",
@@ -262,11 +274,15 @@ def markdown(doc: dict) -> str:
         f"{s['cpu_per_pair_s_2']:.2f} (2 workers) vs {s['cpu_per_pair_s_1']:.2f} (1): "
         f"per-CPU efficiency {s['cpu_efficiency_2_over_1']:.2f}, i.e. on two free cores "
         f"about {2 * s['cpu_efficiency_2_over_1']:.2f}x.",
-        f"- Per pair (1-worker runs, mean): gripper load {c['gripper']:.3f} s (once per worker "
-        f"and gripper, then cached), prepare {c['prepare']:.3f} s, plan {c['plan']:.3f} s"
-        + (f"; simulate (top grasp, lift-and-shake with force margin, "
-           f"{doc['simulate_run']['pairs']} pairs) {s['simulate_per_pair_s']:.2f} s"
-           if s["simulate_per_pair_s"] is not None else "") + ".",
+        f"- Per pair (1-worker runs, mean wall seconds on the loaded machine): gripper load "
+        f"{c['gripper']:.3f} s (once per worker and gripper, then cached), prepare "
+        f"{c['prepare']:.3f} s, plan {c['plan']:.3f} s; worker CPU per pair "
+        f"{s['cpu_per_pair_s_1']:.2f} s"
+        + (f"; with simulation (top grasp, lift-and-shake with force-margin bisection, "
+           f"{doc['simulate_run']['pairs']} pairs, 2 workers) simulate "
+           f"{doc['simulate_run']['per_pair_s']['simulate']:.1f} s wall, "
+           f"{s['simulate_cpu_per_pair_s']:.1f} s CPU per pair in all"
+           if s["simulate_cpu_per_pair_s"] is not None else "") + ".",
         f"- Store writes: at most {100 * s['max_store_write_share']:.2f} % of a run "
         f"(target <= 5 %); {1e3 * r['write_per_pair_s']:.2f} ms per pair with "
         f"{r['grasps_stored'] // r['finished_pairs']} grasps.",
@@ -276,14 +292,15 @@ def markdown(doc: dict) -> str:
         f"all {r['finished_pairs']} files of {r['part_bytes'] / 1e3:.0f} kB again: "
         f"{r['digests_s']:.3f} s), "
         f"store query {1e3 * r['query_s']:.1f} ms; no cluster is started.",
-        f"- A 100-worker cluster at these per-pair costs: "
+        f"- A 100-worker cluster (one core each) at these CPU costs per pair: "
         f"{s['cluster_100_pairs_per_hour_plan']:.0f} pairs/h planning"
         + (f", {s['cluster_100_pairs_per_hour_sim']:.0f} pairs/h with simulation"
            if s["cluster_100_pairs_per_hour_sim"] else "")
-        + f"; serial per pair: the client's store write {1e3 * r['write_per_pair_s']:.2f} ms "
+        + f". Serial per pair: the client's store write {1e3 * r['write_per_pair_s']:.2f} ms "
         f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
         f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']}), a cap of "
-        f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h.",
+        f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h; at 100 workers the client is busy "
+        f"{100 * s['client_busy_at_100_workers']:.1f} % of the time.",
     ]
     return "\n".join(lines)
 
