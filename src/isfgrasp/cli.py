@@ -1,4 +1,5 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate | batch | report | design``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick | view | batch | report |
+design``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code (0 success, 2 bad
 input, 1 unexpected failure) and prints one clear line per error.
@@ -14,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .cell_cli import accept_negative_numbers, cell_options, run_cell_plan, wants_cell
 from .errors import InputError, IsfgraspError
 
 if TYPE_CHECKING:
@@ -137,17 +139,19 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
-    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud)")
-    p.add_argument("object", type=Path, help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud")
+    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud), or of "
+                                    "parts on a table seen by cameras")
+    p.add_argument("object", type=Path, nargs="+",
+                   help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud; several clouds "
+                        "are views of one scene")
     p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--scale", type=float, help="factor from file units to metres")
     g.add_argument("--units", choices=["m", "cm", "mm"], help="units of the file")
-    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="camera position (file frame, metres) to orient cloud normals")
     p.add_argument("-o", "--output", type=Path, default=Path("grasps.json"))
     p.add_argument("--image", type=Path, help="also write a PNG of the best grasps")
     plan_options(p)
+    cell_options(p)
 
     d = sub.add_parser("demo", help="plan on the built-in object with a built-in gripper")
     d.add_argument("--gripper", default=DEMO_GRIPPER, help=f"default {DEMO_GRIPPER}")
@@ -164,6 +168,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--gripper", help="default: the gripper in the grasps file")
     s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
     s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("--object-pose", type=Path, metavar="POSE.json",
+                   help="4x4 object-to-cloud pose (JSON list of 4 rows) placing the true mesh "
+                        "in the grasps' frame; with the file's scene.table the part rests on "
+                        "that table and each grasp runs from its pre-grasp")
     s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
@@ -172,9 +180,23 @@ def _parser() -> argparse.ArgumentParser:
                    help="collide the meshes as MuJoCo's native SDFs instead of convex parts "
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=Path, default=Path("simreport.json"))
+    from .sim.cli import add_pick_parser
+
+    add_pick_parser(sub)
+
+    w = sub.add_parser("view", help="write a self-contained HTML page showing the grasps in 3-D")
+    w.add_argument("grasps", type=Path, help="grasps file written by 'isfgrasp plan'")
+    w.add_argument("-o", "--output", type=Path, default=Path("grasps.html"))
+    w.add_argument("--object", type=Path, help="default: the path in the grasps file")
+    w.add_argument("--scale", type=float, help="default: the scale in the grasps file")
+    w.add_argument("--gripper", help="default: the gripper in the grasps file")
+    w.add_argument("--top", type=int, help="show only the first N grasps (default: all)")
+
     from .batch_cli import add_batch_commands
 
     add_batch_commands(sub)
+    for parser in (ap, *sub.choices.values()):
+        accept_negative_numbers(parser)
     return ap
 
 
@@ -199,6 +221,17 @@ def main(argv: list[str] | None = None) -> int:
             from .sim.cli import simulate_command
 
             return simulate_command(args)
+        if args.command == "pick":
+            from .sim.cli import pick_command
+
+            return pick_command(args)
+        if args.command == "view":
+            from .viewer import write_viewer
+
+            out = write_viewer(args.grasps, args.output, object_path=args.object,
+                               scale=args.scale, gripper=args.gripper, top=args.top)
+            print(f"viewer written to {out} (open it in a browser)")
+            return 0
         if args.command in ("batch", "report", "design"):
             from .batch_cli import run_batch_command
 
@@ -209,10 +242,12 @@ def main(argv: list[str] | None = None) -> int:
                              output=args.output, image=args.image,
                              include_colliding=args.include_colliding, viewpoint=None,
                              top=args.top, overrides=_overrides(args))
-        return _run_plan(args.object, args.gripper, scale=args.scale, units=args.units,
+        if wants_cell(args):
+            return run_cell_plan(args, _overrides(args))
+        return _run_plan(args.object[0], args.gripper, scale=args.scale, units=args.units,
                          samples=args.samples, clusters=args.clusters, seed=args.seed,
                          output=args.output, image=args.image,
-                         include_colliding=args.include_colliding, viewpoint=args.viewpoint,
+                         include_colliding=args.include_colliding, viewpoint=None,
                          top=args.top, overrides=_overrides(args))
     except IsfgraspError as e:
         print(f"isfgrasp: error: {e}", file=sys.stderr)
