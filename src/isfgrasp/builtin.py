@@ -16,6 +16,11 @@ Conventions shared by every built-in (SI units, link frames as in the URDF):
 - Increasing the actuated joint opens the gripper. Parallel jaws: ``finger_joint = q``
   moves the left finger to ``x = +q`` and, through a mimic with axis ``-x``, the right
   finger to ``x = -q``, so the jaw width is ``2 q``.
+- Pivoting jaws (:class:`PivotJawParams`) hinge each finger about ``y`` at its base;
+  positive ``finger_joint`` tilts the tips outward (opens), the right finger a mirror
+  image with axis ``-y`` and mimic multiplier 1.
+- Three-finger hands have one revolute hinge per finger at the palm, or (``distal_length``
+  set) a second hinge part way up each finger, driven by its own coupled joint.
 - Finger masses use the solid's volume and ``density`` (aluminium by default).
 """
 
@@ -44,6 +49,7 @@ __all__ = [
     "FlatPad",
     "VGroovePad",
     "ParallelJawParams",
+    "PivotJawParams",
     "ThreeFingerParams",
     "GripperParams",
     "BUILTIN_GRIPPERS",
@@ -58,7 +64,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Bump when the generated files change for the same parameters (invalidates caches).
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 ALUMINIUM = 2700.0  # kg / m^3
 
 
@@ -188,6 +194,45 @@ class ParallelJawParams:
 
 
 @dataclass(frozen=True)
+class PivotJawParams:
+    """A two-finger jaw whose fingers pivot on revolute hinges at their base.
+
+    Each finger is the finger of :class:`ParallelJawParams` (same pad, link frame and
+    patch centroid at link ``(0, 0, pad_center_z)``), hinged about its link ``y`` axis at
+    the link origin. The hinges sit at ``x = +-hinge_x``, ``hinge_x`` half the mid-range
+    width, so at ``finger_joint = 0`` the pads are parallel; the width between the patch
+    centroids is ``2 (hinge_x + pad_center_z sin(finger_joint))``.
+
+    Attributes
+    ----------
+    name, pad, pad_center_z, finger_height, finger_width, finger_thickness, palm_size,
+    density, resolution : see :class:`ParallelJawParams`.
+    width_range : (float, float), metres
+        Centroid distance at the joint limits.
+    """
+
+    name: str
+    pad: Pad = field(default_factory=GroovePad)
+    width_range: tuple[float, float] = (0.010, 0.030)
+    pad_center_z: float = 0.030
+    finger_height: float = 0.040
+    finger_width: float = 0.016
+    finger_thickness: float = 0.010
+    palm_size: tuple[float, float, float] = (0.060, 0.030, 0.020)
+    density: float = ALUMINIUM
+    resolution: float = 0.0008
+
+    def __post_init__(self) -> None:
+        _check_name(self.name)
+        _check_positive(self, "pad_center_z", "finger_height", "finger_width",
+                        "finger_thickness", "density", "resolution")
+        lo, hi = self.width_range
+        if not 0 < lo < hi or 0.5 * (hi - lo) >= 2 * self.pad_center_z:
+            raise InputError(f"width_range must satisfy 0 < min < max with max - min below "
+                             f"4 pad_center_z, got {self.width_range!r}.")
+
+
+@dataclass(frozen=True)
 class ThreeFingerParams:
     """Three fingers at 120 degrees on revolute hinges, concave pads facing the centre.
 
@@ -214,6 +259,13 @@ class ThreeFingerParams:
         ``+-asin(pad_travel / pad_center_z)``.
     first_finger_angle : float, radians
         Azimuth of finger 0 about the approach axis; the others follow at +-120 degrees.
+    distal_z : float or None, metres
+        With a value, each finger has a second hinge (parallel to the first) at this
+        height above the first: the part below is the proximal link ``finger_i_proximal``,
+        the part above (with the pad) is ``finger_i``, driven by a second actuated joint
+        ``distal_joint`` (positive tilts the tip outward) within ``+-distal_range``. The
+        pad is unchanged at ``distal_joint = finger_joint = 0``.
+    distal_range : float, radians
     palm_size : (float, float, float), metres
     density, resolution : see :class:`ParallelJawParams`.
     """
@@ -228,6 +280,8 @@ class ThreeFingerParams:
     pad_length: float = 0.012
     pad_travel: float = 0.005
     first_finger_angle: float = math.pi / 2
+    distal_z: float | None = None
+    distal_range: float = 0.12
     palm_size: tuple[float, float, float] = (0.040, 0.040, 0.020)
     density: float = ALUMINIUM
     resolution: float = 0.0008
@@ -240,15 +294,22 @@ class ThreeFingerParams:
         if self.finger_width > 2 * self.groove_radius or self.pad_travel >= self.pad_center_z:
             raise InputError("ThreeFingerParams needs finger_width <= 2 * groove_radius and "
                              f"pad_travel < pad_center_z, got {self!r}.")
+        if self.distal_z is not None and not (
+                self.finger_base < self.distal_z < self.pad_center_z - 0.5 * self.pad_length
+                and 0 < self.distal_range < 0.5 * math.pi):
+            raise InputError(f"ThreeFingerParams.distal_z {self.distal_z!r} must lie between "
+                             "finger_base and the pad's lower end, distal_range in (0, pi/2).")
 
 
-GripperParams = ParallelJawParams | ThreeFingerParams
+GripperParams = ParallelJawParams | PivotJawParams | ThreeFingerParams
 
 BUILTIN_GRIPPERS: dict[str, GripperParams] = {
     "groove-r10": ParallelJawParams("groove-r10", GroovePad(radius=0.010, depth=0.004)),
     "flat": ParallelJawParams("flat", FlatPad(height=0.016)),
     "vblock": ParallelJawParams("vblock", VGroovePad(included_angle=math.pi / 2, depth=0.004)),
     "three-finger": ThreeFingerParams("three-finger"),
+    "pivot-jaw": PivotJawParams("pivot-jaw", GroovePad(radius=0.010, depth=0.004)),
+    "three-finger-2j": ThreeFingerParams("three-finger-2j", distal_z=0.020),
 }
 
 
@@ -363,10 +424,13 @@ def write_gripper_package(params: GripperParams, directory: Path) -> Path:
     (directory / "meshes").mkdir(parents=True, exist_ok=True)
     if isinstance(params, ParallelJawParams):
         build = _parallel_jaw(params)
+    elif isinstance(params, PivotJawParams):
+        build = _pivot_jaw(params)
     elif isinstance(params, ThreeFingerParams):
         build = _three_finger(params)
     else:
-        raise InputError(f"expected ParallelJawParams or ThreeFingerParams, got {params!r}.")
+        raise InputError("expected ParallelJawParams, PivotJawParams or ThreeFingerParams, "
+                         f"got {params!r}.")
     for filename, mesh in build.meshes.items():
         mesh.export(directory / "meshes" / filename)
     name = params.name
@@ -388,7 +452,9 @@ class _Joint:
     rpy: tuple[float, float, float]
     axis: tuple[float, float, float]
     limit: tuple[float, float]
-    mimic: float | None = None  # multiplier of the actuated joint
+    mimic: float | None = None  # multiplier of the actuated joint ``mimic_of``
+    mimic_of: str | None = None  # None: the first joint
+    parent: str | None = None  # None: the palm
 
 
 @dataclass
@@ -397,11 +463,14 @@ class _Build:
     links: list[str]  # palm first; link i uses meshes[f"{link}.stl"]
     joints: list[_Joint]
     fingers: list[tuple[str, str]]  # (link, contact mesh file)
-    initial: float
+    initial: dict[str, float]  # actuated joint -> start value
     header: list[str]
 
 
-def _parallel_jaw(p: ParallelJawParams) -> _Build:
+def _jaw_finger(p: ParallelJawParams | PivotJawParams
+                ) -> tuple[trimesh.Trimesh, trimesh.Trimesh, float, float]:
+    """Left finger solid and patch of a two-finger jaw, patch centroid at link ``x = 0``;
+    also the finger's least link ``x`` and the shift applied to centre the patch."""
     s_pad, depth = p.pad.profile(p.resolution)
     s_pad = s_pad + p.pad_center_z
     if s_pad[0] < 0 or s_pad[-1] > p.finger_height or depth.max() >= p.finger_thickness:
@@ -417,8 +486,14 @@ def _parallel_jaw(p: ParallelJawParams) -> _Build:
     shift = mg.area_centroid(contact)[0]  # put the patch centroid at link x = 0
     contact.vertices -= [shift, 0.0, 0.0]
     finger = mg.slab(s, x - shift, p.finger_thickness - shift, -half_w, half_w, "z")
+    return finger, contact, float((x - shift).min()), float(shift)
+
+
+def _parallel_jaw(p: ParallelJawParams) -> _Build:
+    finger, contact, x_min, shift = _jaw_finger(p)
+    half_w = 0.5 * p.finger_width
     q_lo, q_hi = 0.5 * p.width_range[0], 0.5 * p.width_range[1]
-    if q_lo + float((x - shift).min()) <= 0:
+    if q_lo + x_min <= 0:
         raise InputError(f"the fingers of {p.name!r} overlap at the smallest width "
                          f"{p.width_range[0]!r} m.", fix="raise width_range[0].")
     lx, ly, lz = p.palm_size
@@ -432,7 +507,7 @@ def _parallel_jaw(p: ParallelJawParams) -> _Build:
         "multiplier 1 on axis -x.",
         f"Patch centroid in the left finger's link frame: (0, 0, {p.pad_center_z:g}) m; "
         "normals point to -x (right finger: +x), towards the centre plane x = 0.",
-        f"Finger: x {float((x - shift).min()):.6f} .. {p.finger_thickness - shift:.6f} m "
+        f"Finger: x {x_min:.6f} .. {p.finger_thickness - shift:.6f} m "
         f"(left), y +-{half_w:g} m, z 0 .. {p.finger_height:g} m; palm box "
         f"{lx:g} x {ly:g} x {lz:g} m below z = 0.",
     ]
@@ -450,7 +525,47 @@ def _parallel_jaw(p: ParallelJawParams) -> _Build:
                 _Joint("right_finger_joint", "finger_right", "prismatic", zero, zero,
                        (-1.0, 0.0, 0.0), (q_lo, q_hi), mimic=1.0)],
         fingers=[("finger_left", "left_contact.stl"), ("finger_right", "right_contact.stl")],
-        initial=0.5 * (q_lo + q_hi), header=header)
+        initial={"finger_joint": 0.5 * (q_lo + q_hi)}, header=header)
+
+
+def _pivot_jaw(p: PivotJawParams) -> _Build:
+    finger, contact, x_min, shift = _jaw_finger(p)
+    w_lo, w_hi = p.width_range
+    hinge_x = 0.25 * (w_lo + w_hi)
+    q_lo = math.asin((0.5 * w_lo - hinge_x) / p.pad_center_z)
+    q_hi = math.asin((0.5 * w_hi - hinge_x) / p.pad_center_z)
+    c, s_ = math.cos(q_lo), math.sin(q_lo)  # left finger closed: rotation q_lo about +y
+    closed_x = hinge_x + finger.vertices[:, 0] * c + finger.vertices[:, 2] * s_
+    if float(closed_x.min()) <= 0:
+        raise InputError(f"the fingers of {p.name!r} overlap at the smallest width "
+                         f"{w_lo!r} m.", fix="raise width_range[0].")
+    lx, ly, lz = p.palm_size
+    palm = mg.box(np.array([-lx / 2, -ly / 2, -lz]), np.array([lx / 2, ly / 2, 0.0]))
+    header = [
+        f"{p.name}: pivoting two-finger jaw; {_describe_pad(p.pad)} on each inner face, "
+        "generated by isfgrasp.builtin; metres, radians.",
+        f"Left finger hinged about +y at (+{hinge_x:.6f}, 0, 0), right finger its mirror "
+        "image at x = -hinge, axis -y, mimic multiplier 1; finger_joint > 0 tilts the tips "
+        "outward (opens).",
+        f"Patch centroid in the left finger's link frame: (0, 0, {p.pad_center_z:g}) m; "
+        f"centroid distance = 2 * ({hinge_x:.6f} + {p.pad_center_z:g} * sin(finger_joint)), "
+        f"{w_lo:g} .. {w_hi:g} m for finger_joint {q_lo:.6f} .. {q_hi:.6f} rad.",
+        f"Finger (link frame): x {x_min:.6f} .. {p.finger_thickness - shift:.6f} m, y "
+        f"+-{0.5 * p.finger_width:g} m, z 0 .. {p.finger_height:g} m; palm box "
+        f"{lx:g} x {ly:g} x {lz:g} m below z = 0.",
+    ]
+    zero = (0.0, 0.0, 0.0)
+    return _Build(
+        meshes={"palm.stl": palm, "finger_left.stl": finger,
+                "finger_right.stl": mg.mirror_x(finger), "left_contact.stl": contact,
+                "right_contact.stl": mg.mirror_x(contact)},
+        links=["palm", "finger_left", "finger_right"],
+        joints=[_Joint("finger_joint", "finger_left", "revolute", (hinge_x, 0.0, 0.0), zero,
+                       (0.0, 1.0, 0.0), (q_lo, q_hi)),
+                _Joint("right_finger_joint", "finger_right", "revolute", (-hinge_x, 0.0, 0.0),
+                       zero, (0.0, -1.0, 0.0), (q_lo, q_hi), mimic=1.0)],
+        fingers=[("finger_left", "left_contact.stl"), ("finger_right", "right_contact.stl")],
+        initial={"finger_joint": 0.0}, header=header)
 
 
 def _describe_pad(pad: Pad) -> str:
@@ -471,50 +586,89 @@ def _three_finger(p: ThreeFingerParams) -> _Build:
     if pad_lo < z_lo or pad_hi > z_hi or depth.max() >= p.finger_thickness:
         raise InputError(f"the pad of {p.name!r} does not fit on its finger.",
                          fix="keep the pad inside finger_base .. finger_base + finger_length.")
-    contact = mg.patch(s, depth, pad_lo, pad_hi, p.resolution, "y")
+    dz = 0.0 if p.distal_z is None else p.distal_z  # the pad link's frame is this high
+    contact = mg.patch(s, depth, pad_lo - dz, pad_hi - dz, p.resolution, "y")
     shift = mg.area_centroid(contact)[0]
     contact.vertices -= [shift, 0.0, 0.0]
-    finger = mg.slab(s, depth - shift, p.finger_thickness - shift, z_lo, z_hi, "y")
+    if p.distal_z is None:
+        finger = mg.slab(s, depth - shift, p.finger_thickness - shift, z_lo, z_hi, "y")
+        proximal = None
+    else:
+        finger = mg.slab(s, depth - shift, p.finger_thickness - shift, 0.0, z_hi - dz, "y")
+        proximal = mg.slab(s, depth - shift, p.finger_thickness - shift, z_lo, dz - 2e-4, "y")
     sagitta = p.groove_radius - math.sqrt(p.groove_radius**2 - half**2)
     hinge_radius = p.groove_radius - sagitta + shift  # groove axis on the centre line at q=0
     q_max = math.asin(p.pad_travel / p.pad_center_z)
     lx, ly, lz = p.palm_size
     palm = mg.box(np.array([-lx / 2, -ly / 2, -lz]), np.array([lx / 2, ly / 2, 0.0]))
     meshes: dict[str, trimesh.Trimesh] = {"palm.stl": palm}
-    joints, fingers, angles = [], [], []
+    joints, fingers, angles, links = [], [], [], ["palm"]
     for i in range(3):
         theta = math.remainder(p.first_finger_angle + 2 * math.pi * i / 3, 2 * math.pi)
         angles.append(math.degrees(theta))
         link = f"finger_{i}"
         meshes[f"{link}.stl"], meshes[f"{link}_contact.stl"] = finger, contact
-        sign = -1.0 if i == 2 else 1.0  # finger 2: flipped axis and multiplier -1
-        joints.append(_Joint(
-            "finger_joint" if i == 0 else f"{link}_joint", link, "revolute",
-            (hinge_radius * math.cos(theta), hinge_radius * math.sin(theta), 0.0),
-            (0.0, 0.0, theta), (0.0, sign, 0.0), (-q_max, q_max),
-            None if i == 0 else sign))
+        sign = -1.0 if i == 2 else 1.0  # finger 2: flipped axes and multipliers -1
+        hinge = (hinge_radius * math.cos(theta), hinge_radius * math.sin(theta), 0.0)
+        if proximal is None:
+            joints.append(_Joint(
+                "finger_joint" if i == 0 else f"{link}_joint", link, "revolute", hinge,
+                (0.0, 0.0, theta), (0.0, sign, 0.0), (-q_max, q_max),
+                None if i == 0 else sign))
+        else:
+            base = f"{link}_proximal"
+            meshes[f"{base}.stl"] = proximal
+            links.append(base)
+            joints.append(_Joint(
+                "finger_joint" if i == 0 else f"{link}_joint", base, "revolute", hinge,
+                (0.0, 0.0, theta), (0.0, sign, 0.0), (-q_max, q_max),
+                None if i == 0 else sign))
+            joints.append(_Joint(
+                "distal_joint" if i == 0 else f"{link}_distal_joint", link, "revolute",
+                (0.0, 0.0, dz), (0.0, 0.0, 0.0), (0.0, sign, 0.0),
+                (-p.distal_range, p.distal_range), None if i == 0 else sign,
+                mimic_of="distal_joint", parent=base))
+        links.append(link)
         fingers.append((link, f"{link}_contact.stl"))
     r_lo, r_hi = hinge_radius - p.pad_travel, hinge_radius + p.pad_travel
+    kind = ("one revolute hinge per finger" if proximal is None else
+            "two revolute hinges per finger (proximal, distal)")
     header = [
-        f"{p.name}: three fingers at 120 deg on revolute hinges, concave cylindrical pads "
+        f"{p.name}: three fingers at 120 deg, {kind}, concave cylindrical pads "
         "facing the centre; generated by isfgrasp.builtin; metres, radians.",
         f"Finger i: hinge on the palm top (z = 0) at radius {hinge_radius:.6f} m, azimuth "
         f"{', '.join(f'{a:g}' for a in angles)} deg; joint origin rpy = (0, 0, azimuth), so "
         "the link x axis points radially outward, y along the hinge (tangent), z up.",
-        "finger_joint (finger_0, axis +y) is actuated; finger_1_joint mimics it (multiplier "
+        "finger_joint (finger 0, axis +y) is actuated; finger_1_joint mimics it (multiplier "
         "1, axis +y); finger_2_joint has axis -y and multiplier -1: the same motion.",
         f"Positive finger_joint tilts the tips outward (opens); range +-{q_max:.6f} rad.",
-        f"Patch centroid in each finger's link frame: (0, 0, {p.pad_center_z:g}) m; its "
-        f"distance to the centre line is {hinge_radius:.6f} + {p.pad_center_z:g} "
-        f"* sin(finger_joint), {r_lo:.6f} .. {r_hi:.6f} m.",
+    ]
+    if proximal is None:
+        header.append(
+            f"Patch centroid in each finger's link frame: (0, 0, {p.pad_center_z:g}) m; its "
+            f"distance to the centre line is {hinge_radius:.6f} + {p.pad_center_z:g} "
+            f"* sin(finger_joint), {r_lo:.6f} .. {r_hi:.6f} m.")
+    else:
+        header += [
+            f"Distal hinge of finger i at z = {dz:g} m in finger_i_proximal, same axis "
+            "convention; distal_joint (finger 0) is actuated, the others mimic it (finger 2: "
+            f"axis -y, multiplier -1); positive tilts the tip outward; range "
+            f"+-{p.distal_range:g} rad.",
+            f"Patch centroid in each finger_i frame: (0, 0, {p.pad_center_z - dz:g}) m; its "
+            f"distance to the centre line is {hinge_radius:.6f} + {dz:g} sin(finger_joint) + "
+            f"{p.pad_center_z - dz:g} sin(finger_joint + distal_joint).",
+        ]
+    header += [
         f"Groove R = {p.groove_radius:g} m, chord {p.finger_width:g} m (the finger width), "
         f"depth {sagitta:.6f} m, axis // link z at x = {-hinge_radius:.6f} m: at "
-        "finger_joint = 0 all three groove axes lie on the centre line.",
-        f"Pad: z {pad_lo:g} .. {pad_hi:g} m; finger body: z {z_lo:g} .. {z_hi:g} m, "
-        f"radial thickness {p.finger_thickness:g} m; palm box {lx:g} x {ly:g} x {lz:g} m.",
+        "zero joints all three groove axes lie on the centre line.",
+        f"Pad: z {pad_lo:g} .. {pad_hi:g} m above the palm; finger body: z {z_lo:g} .. "
+        f"{z_hi:g} m, radial thickness {p.finger_thickness:g} m; palm box "
+        f"{lx:g} x {ly:g} x {lz:g} m.",
     ]
-    return _Build(meshes=meshes, links=["palm", "finger_0", "finger_1", "finger_2"],
-                  joints=joints, fingers=fingers, initial=0.0, header=header)
+    initial = {"finger_joint": 0.0} | ({} if proximal is None else {"distal_joint": 0.0})
+    return _Build(meshes=meshes, links=links, joints=joints, fingers=fingers, initial=initial,
+                  header=header)
 
 
 # ------------------------------------------------------------------------------ files
@@ -559,7 +713,7 @@ def _urdf(name: str, build: _Build, density: float) -> str:
     for j in build.joints:
         lines += [
             f'  <joint name="{j.name}" type="{j.type}">',
-            f'    <parent link="{build.links[0]}"/>',
+            f'    <parent link="{j.parent or build.links[0]}"/>',
             f'    <child link="{j.child}"/>',
             f'    <origin xyz="{_vec(j.xyz)}" rpy="{_vec(j.rpy)}"/>',
             f'    <axis xyz="{_vec(j.axis)}"/>',
@@ -570,7 +724,8 @@ def _urdf(name: str, build: _Build, density: float) -> str:
         lines.append(f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{effort}" '
                      f'velocity="{velocity}"/>')
         if j.mimic is not None:
-            lines.append(f'    <mimic joint="{build.joints[0].name}" multiplier="{_f(j.mimic)}" '
+            master = j.mimic_of or build.joints[0].name
+            lines.append(f'    <mimic joint="{master}" multiplier="{_f(j.mimic)}" '
                          'offset="0.0"/>')
         lines.append("  </joint>")
     lines += ["  <!-- for MuJoCo: keep the meshes/ folder in mesh paths -->",
@@ -582,8 +737,8 @@ def _urdf(name: str, build: _Build, density: float) -> str:
 def _toml(name: str, build: _Build) -> str:
     lines = [f"# {line}" for line in build.header]
     lines += ["", f'name = "{name}"', f'urdf = "{name}.urdf"', f'base_link = "{build.links[0]}"',
-              "approach = [0.0, 0.0, 1.0]", "", "[initial]",
-              f"{build.joints[0].name} = {_f(build.initial)}"]
+              "approach = [0.0, 0.0, 1.0]", "", "[initial]"]
+    lines += [f"{joint} = {_f(value)}" for joint, value in build.initial.items()]
     for link, contact in build.fingers:
         lines += ["", "[[fingers]]", f'link = "{link}"', f'contact_mesh = "meshes/{contact}"']
     return "\n".join(lines) + "\n"

@@ -29,6 +29,7 @@ __all__ = ["SettleResult", "settle", "coverage", "contact_summary", "SurfaceDist
            "FitStatistics"]
 
 Array = NDArray[np.float64]
+REVOLUTE_LEVER = 0.02  # metres per radian of a revolute finger joint, for step sizes
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,11 +64,13 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     q = np.array(q, dtype=np.float64)
     k = len(q)
     slot = [int(np.flatnonzero(geo.links == f.link_index)[0]) for f in g.fingers]
-    scale = np.ones(k)  # revolute joints (radians) act through a lever of about 2 cm
+    # The unknowns are metres: a revolute joint (radians) acts through a lever of about
+    # 2 cm, so its unknown is 0.02 dq and dq = unknown * scale with scale = 1 / 0.02.
+    scale = np.ones(k)
     for j in range(k):
         entries = np.flatnonzero(g.table.actuated == j)
         if len(entries) and np.any(g.table.types[entries] == 2):
-            scale[j] = 0.02
+            scale[j] = 1.0 / REVOLUTE_LEVER
     lower, upper = g.table.lower, g.table.upper
     if len(g.fingers) == 2:
         basis = (T[:3, :3] @ g.closing_axis(q))[:, None]
@@ -78,10 +81,14 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
                      for f in g.fingers]
     near = collider.points_near(T, q, margin=0.01)
+    near_at = T[:3, 3].copy()
     active = np.zeros(len(geo.links), dtype=np.bool_)
     active[slot] = True
     best_worst = np.inf
     for it in range(iterations + 1):  # the last round only measures the returned pose
+        if np.linalg.norm(T[:3, 3] - near_at) > 0.005:  # moved far: gather points again
+            near = collider.points_near(T, q, margin=0.01)
+            near_at = T[:3, 3].copy()
         vals, args = collider.object_in_links(T, q, points=near, active=active)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
