@@ -31,7 +31,7 @@ from isfgrasp.builtin import (
 from isfgrasp.errors import InputError
 
 PARALLEL = ["groove-r10", "flat", "vblock"]
-ALL = ["flat", "groove-r10", "three-finger", "vblock"]
+ALL = ["flat", "groove-r10", "pivot-jaw", "three-finger", "three-finger-2j", "vblock"]
 GROOVE_Y10 = Path("/work/shared/grippers/groove-y10/groove-y10.gripper.toml")
 
 
@@ -63,8 +63,16 @@ class Package:
         return [(f["link"], trimesh.load(self.dir / f["contact_mesh"], force="mesh"))
                 for f in self.toml["fingers"]]
 
-    def link_pose(self, link: str, q: float) -> np.ndarray:
+    def link_pose(self, link: str, q: float, others: float = 0.0) -> np.ndarray:
+        """Pose at ``q`` of the first actuated joint, ``others`` for any other actuated
+        joint (mimics follow their master), through the chain of parents."""
         joint = next(j for j in self.urdf.iter("joint") if j.find("child").get("link") == link)
+        parent = joint.find("parent").get("link")
+        above = (np.eye(4) if parent == self.toml["base_link"]
+                 else self.link_pose(parent, q, others))
+        return above @ self._joint_pose(joint, q, others)
+
+    def _joint_pose(self, joint: ET.Element, q: float, others: float) -> np.ndarray:
         origin, axis = joint.find("origin"), joint.find("axis")
         T = np.eye(4)
         T[:3, 3] = [float(v) for v in origin.get("xyz").split()]
@@ -72,8 +80,10 @@ class Package:
                                         ).as_matrix()
         a = np.array([float(v) for v in axis.get("xyz").split()])
         mimic = joint.find("mimic")
-        value = q if mimic is None else (float(mimic.get("multiplier", 1)) * q
-                                         + float(mimic.get("offset", 0)))
+        master = joint.get("name") if mimic is None else mimic.get("joint")
+        base = q if master == self.actuated.get("name") else others
+        value = base if mimic is None else (float(mimic.get("multiplier", 1)) * base
+                                            + float(mimic.get("offset", 0)))
         M = np.eye(4)
         if joint.get("type") == "prismatic":
             M[:3, 3] = value * a
@@ -114,7 +124,7 @@ def test_names_and_table() -> None:
 
 
 def test_unknown_name_lists_known_names(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match="known: flat, groove-r10, three-finger, vblock"):
+    with pytest.raises(InputError, match="known: flat, groove-r10, pivot-jaw, three-finger, three-finger-2j, vblock"):
         builtin_gripper_path("groove-r11", cache_dir=tmp_path)
 
 
@@ -324,7 +334,7 @@ def test_loads_with_load_gripper(packages: dict[str, Path], name: str) -> None:
     if not hasattr(gripper_module, "load_gripper"):
         pytest.skip("isfgrasp.gripper.load_gripper does not exist yet")
     g = gripper_module.load_gripper(packages[name])
-    assert g.name == name and len(g.fingers) == (3 if name == "three-finger" else 2)
+    assert g.name == name and len(g.fingers) == (3 if name.startswith("three-finger") else 2)
     if name in PARALLEL:
         for q in np.linspace(0.005, 0.015, 5):
             assert g.width([q]) == pytest.approx(2 * q, abs=1e-6)
@@ -337,3 +347,37 @@ def test_mujoco_compiles_the_urdf(packages: dict[str, Path], name: str) -> None:
     model = mujoco.MjModel.from_xml_path(str(pkg.dir / pkg.toml["urdf"]))
     assert model.njnt == len(pkg.joints)
     assert (model.body_mass[1:] > 0).all()
+
+
+def test_pivot_jaw_geometry(packages: dict[str, Path]) -> None:
+    """Hinges at x = +-10 mm (half the mid width), pad centroid 30 mm up the finger: the
+    centroid distance is 2 (0.010 + 0.030 sin q), 10 .. 30 mm over the joint range."""
+    pkg = Package(packages["pivot-jaw"])
+    assert pkg.actuated.get("type") == "revolute"
+    assert pkg.upper == pytest.approx(math.asin(0.005 / 0.030))
+    assert pkg.lower == pytest.approx(-pkg.upper)
+    (left, lp), (right, rp) = pkg.patches()
+    for q in np.linspace(pkg.lower, pkg.upper, 5):
+        cl = centroid(posed(lp, pkg.link_pose(left, q)))
+        cr = centroid(posed(rp, pkg.link_pose(right, q)))
+        assert cl[0] - cr[0] == pytest.approx(2 * (0.010 + 0.030 * math.sin(q)), abs=1e-8)
+        assert cl[2] == pytest.approx(0.030 * math.cos(q), abs=1e-8)  # tilts on its hinge
+        # the pads tilt with the finger: normals -x rotated by q about +y (left)
+        n = mean_normal(posed(lp, pkg.link_pose(left, q)))
+        n /= np.linalg.norm(n)
+        np.testing.assert_allclose(n, [-math.cos(q), 0.0, math.sin(q)], atol=1e-6)
+
+
+def test_three_finger_two_joints_geometry(packages: dict[str, Path]) -> None:
+    """Proximal hinge at the palm, distal hinge 20 mm up: the patch centroid (35 mm up at
+    zero) lies at radius r0 + 0.020 sin q1 + 0.015 sin(q1 + q2) from the centre line."""
+    pkg = Package(packages["three-finger-2j"])
+    r0 = math.hypot(*[float(v) for v in pkg.joints["finger_joint"].find("origin")
+                      .get("xyz").split()][:2])
+    patches = pkg.patches()
+    assert float(pkg.joints["finger_2_distal_joint"].find("mimic").get("multiplier")) == -1.0
+    for q1, q2 in [(0.0, 0.0), (0.1, -0.1), (-0.12, 0.12), (0.14, 0.12)]:
+        radius = [math.hypot(*centroid(posed(p, pkg.link_pose(link, q1, q2)))[:2])
+                  for link, p in patches]
+        expect = r0 - 0.0 + 0.020 * math.sin(q1) + 0.015 * math.sin(q1 + q2)
+        np.testing.assert_allclose(radius, expect, atol=1e-8)

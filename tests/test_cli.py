@@ -33,7 +33,7 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
                  "--samples", "20", "-o", str(out), "--image", str(png)])
     assert code == 0
     doc = read_grasps(out)
-    assert doc["format"] == "isfgrasp.grasps/1"
+    assert doc["format"] == "isfgrasp.grasps/2"
     jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
     assert doc["object"]["scale"] == 0.001
     assert doc["gripper"]["builtin"] == "groove-r10"

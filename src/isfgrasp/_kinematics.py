@@ -49,6 +49,8 @@ class KinematicTable:
         Joint value is ``multiplier * q[actuated] + offset``.
     chain_start : (n_links + 1,) int
         Link ``i`` has the chain ``chain_start[i]:chain_start[i + 1]`` (base to link).
+    entry_names : tuple of str
+        URDF name of the joint of each chain entry (empty when not known).
     """
 
     link_names: tuple[str, ...]
@@ -62,6 +64,7 @@ class KinematicTable:
     multiplier: Array
     offset: Array
     chain_start: IntArray
+    entry_names: tuple[str, ...] = ()
 
     def link_index(self, name: str) -> int:
         return self.link_names.index(name)

@@ -353,7 +353,8 @@ def build_table(model: UrdfModel, base_link: str) -> KinematicTable:
             act[e], mult[e], off[e] = resolved[j.name]
     chain_start = np.cumsum([0] + [len(chains[name]) for name in link_names]).astype(np.int64)
     return KinematicTable(tuple(link_names), tuple(j.name for j in actuated), lower, upper,
-                          origins, axes, types, act, mult, off, chain_start)
+                          origins, axes, types, act, mult, off, chain_start,
+                          tuple(j.name for j in entries))
 
 
 # ------------------------------------------------------------------------------ meshes

@@ -83,7 +83,9 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
         b = doc["grasps"][0]
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
         hold = b.get("hold_force_n")
-        print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
+        opening = (f"width {b['width'] * 1e3:.1f} mm" if b.get("width") is not None else
+                   f"aperture {b['aperture'] * 1e3:.1f} mm")
+        print(f"best: fit error {b['fit_error_mm']:.2f} mm, {opening}, "
               f"coverage {cov}"
               + (f", needs {hold:.3g} N per finger to hold {s['object_mass_kg'] * 1e3:.0f} g"
                  if hold is not None else ""))

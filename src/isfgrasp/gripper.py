@@ -196,6 +196,35 @@ class Gripper:
         d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
         return float(d.max())
 
+    @property
+    def has_width(self) -> bool:
+        """True for two fingers, whose centroid distance is a jaw width."""
+        return len(self.fingers) == 2
+
+    def aperture(self, q: ArrayLike) -> float:
+        """Twice the mean distance of the patch centroids from their mean, metres: the
+        diameter of the circle through them for fingers spaced evenly around it; for two
+        fingers the jaw width."""
+        c = self.contact_centroids(q)
+        return float(2.0 * np.linalg.norm(c - c.mean(axis=0), axis=1).mean())
+
+    def finger_joint_values(self, q: ArrayLike) -> list[dict[str, float]]:
+        """Per finger, the URDF value of every moving joint from the base to its link
+        (``multiplier * q + offset`` for mimics), by joint name (``joint_<i>`` when the
+        table has no names), base first."""
+        qa = self._q(q)
+        t = self.table
+        out = []
+        for f in self.fingers:
+            values: dict[str, float] = {}
+            for e in range(t.chain_start[f.link_index], t.chain_start[f.link_index + 1]):
+                if t.actuated[e] < 0:
+                    continue
+                name = t.entry_names[e] if t.entry_names else f"joint_{e}"
+                values[name] = float(t.multiplier[e] * qa[t.actuated[e]] + t.offset[e])
+            out.append(values)
+        return out
+
     def closing_axis(self, q: ArrayLike) -> Array:
         """``(3,)`` unit vector, base frame, from finger 0's centroid to finger 1's.
 

@@ -1,5 +1,10 @@
-"""The grasps file (``isfgrasp.grasps/1``, see ``spec/grasp-output.md``): writing and
+"""The grasps file (``isfgrasp.grasps/2``, see ``docs/grasp-output.md``): writing and
 reading.
+
+Version 2 differs from 1 in ``width``, which is the jaw width only for two fingers and
+``null`` otherwise (version 1 gave the largest distance between two patch centroids for
+any number of fingers); ``aperture`` and ``fingers`` (per finger: contact centroid,
+normal, coverage, gap, joint values) are new. Files of version 1 are still read.
 
 Poses are row-major 4x4 matrices of the gripper base in the object frame (the object file's
 coordinates after scaling), plus position and quaternion in ``(x, y, z, w)`` order.
@@ -19,15 +24,17 @@ import numpy as np
 
 from .errors import GraspFileError
 from .frames import quaternion_xyzw_from_matrix
+from .quality import SurfaceDistance, finger_contacts_report
 
 if TYPE_CHECKING:
     from .gripper import Gripper
     from .planner import Grasp, PlanResult
 
-__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text",
+__all__ = ["FORMAT", "READABLE_FORMATS", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text",
            "atomic_write_bytes"]
 
-FORMAT = "isfgrasp.grasps/1"
+FORMAT = "isfgrasp.grasps/2"
+READABLE_FORMATS = ("isfgrasp.grasps/1", FORMAT)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
@@ -50,7 +57,28 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     return path
 
 
-def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) -> dict[str, Any]:
+def _vec(v: Any) -> list[float] | None:
+    return None if v is None else [float(x) for x in v]
+
+
+def _fingers_entry(grasp: Grasp, gripper: Gripper, surface: SurfaceDistance | None,
+                   distance: float) -> list[dict[str, Any]]:
+    """Per finger: link, coverage, contact centroid and normal, gap, its joints' values."""
+    joints = gripper.finger_joint_values(grasp.joints)
+    if surface is None:
+        return [{"link": f.link, "coverage": float(c), "joints": j}
+                for f, c, j in zip(gripper.fingers, grasp.coverage, joints, strict=True)]
+    report = finger_contacts_report(surface, gripper, grasp.gripper2object, grasp.joints,
+                                    distance=distance)
+    return [{"link": r.link, "coverage": r.coverage, "contact_centroid": _vec(r.centroid),
+             "contact_normal": _vec(r.normal),
+             "gap_mm": float(r.gap * 1e3) if np.isfinite(r.gap) else None, "joints": j}
+            for r, j in zip(report, joints, strict=True)]
+
+
+def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool,
+                 surface: SurfaceDistance | None = None,
+                 distance: float = 0.0015) -> dict[str, Any]:
     T = grasp.gripper2object
     return {
         "rank": rank,
@@ -58,7 +86,8 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) ->
         "position": [float(x) for x in T[:3, 3]],
         "quaternion_xyzw": [float(x) for x in quaternion_xyzw_from_matrix(T)],
         "joints": {n: float(v) for n, v in zip(gripper.joint_names, grasp.joints, strict=True)},
-        "width": float(grasp.width),
+        "width": float(gripper.width(grasp.joints)) if gripper.has_width else None,
+        "aperture": float(gripper.aperture(grasp.joints)),
         "fit_error_mm": float(grasp.fit_error * 1e3),
         "coverage": {f.link: float(c) for f, c in zip(gripper.fingers, grasp.coverage,
                                                       strict=True)},
@@ -71,6 +100,7 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) ->
         "penetration_mm": float(grasp.depth * 1e3),
         "isf_iterations": int(grasp.fit.iterations),
         "hold_force_n": float(grasp.hold_force) if np.isfinite(grasp.hold_force) else None,
+        "fingers": _fingers_entry(grasp, gripper, surface, distance),
     }
 
 
@@ -113,7 +143,8 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
         "summary": {"samples": len(result.samples), "collision_free": n_free,
                     "executable": len(result.grasps),
                     "object_mass_kg": float(result.scene.mass)},
-        "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps))
+        "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps),
+                                result.scene.surface, cfg.coverage_distance)
                    for i, g in enumerate(grasps)],
     }
 
@@ -134,9 +165,10 @@ def read_grasps(path: str | os.PathLike[str]) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise GraspFileError(f"cannot read JSON ({e})", path=p,
                              fix="give a grasps file written by 'isfgrasp plan'") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+    if not isinstance(doc, dict) or doc.get("format") not in READABLE_FORMATS:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise GraspFileError(f"format is {got!r}, expected {FORMAT!r}", path=p, field="format",
+        raise GraspFileError(f"format is {got!r}, expected one of {READABLE_FORMATS!r}",
+                             path=p, field="format",
                              fix="give a grasps file written by 'isfgrasp plan'")
     for key in ("object", "gripper", "grasps"):
         if key not in doc:

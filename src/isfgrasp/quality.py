@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from .gripper import Gripper
 
 __all__ = ["SettleResult", "settle", "coverage", "contact_summary", "SurfaceDistance",
+           "FingerContact", "finger_contacts_report",
            "fit_statistics",
            "FitStatistics"]
 
@@ -178,6 +179,39 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
             normals.append(np.zeros(3))
     opposition = float(np.linalg.norm(np.sum(normals, axis=0)) / max(1, len(normals)))
     return np.array(cov), opposition
+
+
+@dataclass(frozen=True)
+class FingerContact:
+    """What one finger touches at a grasp (object frame).
+
+    ``coverage``: fraction of its patch samples within the distance of the surface;
+    ``centroid`` (3,) mean of those samples, metres, and ``normal`` (3,) the unit mean of
+    their patch normals (out of the finger, into the part), both None when none is
+    within; ``gap`` the least distance of a patch sample to the surface, metres."""
+
+    link: str
+    coverage: float
+    centroid: Array | None
+    normal: Array | None
+    gap: float
+
+
+def finger_contacts_report(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array,
+                           q: Array, *, distance: float = 0.0015) -> list[FingerContact]:
+    """Per finger, its :class:`FingerContact` at the pose and joints."""
+    out = []
+    for f, (pts, nrm) in zip(gripper.fingers, gripper.finger_points(q), strict=True):
+        world = transform_points(gripper2object, pts)
+        d = surface(world)
+        on = d <= distance
+        centroid = normal = None
+        if on.any():
+            centroid = world[on].mean(axis=0)
+            n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
+            normal = n / (np.linalg.norm(n) + 1e-300)
+        out.append(FingerContact(f.link, float(np.mean(on)), centroid, normal, float(d.min())))
+    return out
 
 
 @dataclass(frozen=True)

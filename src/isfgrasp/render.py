@@ -293,7 +293,9 @@ def render_scene(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp | None = 
     names = [short_name(f.link) for f in gripper.fingers]
     cov = "  ".join(f"{n} {c:.0%}" for n, c in zip(names, grasp.coverage, strict=True))
     head = f"#{rank}   " if rank is not None else ""
-    ax.set_title(f"{head}fit {grasp.fit_error * 1e3:.2f} mm   width {grasp.width * 1e3:.1f} mm"
+    opening = (f"width {grasp.width * 1e3:.1f} mm" if gripper.has_width else
+               f"aperture {gripper.aperture(grasp.joints) * 1e3:.1f} mm")
+    ax.set_title(f"{head}fit {grasp.fit_error * 1e3:.2f} mm   {opening}"
                  f"\ncoverage: {cov}", fontsize=9, pad=14)
     style_axes(ax, ("x", "y", "z"), frame="gripper")
     ax.grid(False)

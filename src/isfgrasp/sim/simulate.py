@@ -1,4 +1,4 @@
-"""Simulate the grasps of a grasps file (``isfgrasp.grasps/1``) and collect a report."""
+"""Simulate the grasps of a grasps file (``isfgrasp.grasps/1`` or ``/2``) and collect a report."""
 
 from __future__ import annotations
 
@@ -220,7 +220,7 @@ def simulate_grasps(
     Parameters
     ----------
     grasps : path or dict
-        A grasps file (``isfgrasp.grasps/1``) or its parsed document.
+        A grasps file (``isfgrasp.grasps/1`` or ``/2``) or its parsed document.
     object_path, scale : optional
         The object mesh and its file-to-metres factor; default: those recorded in the
         grasps file.
@@ -262,7 +262,7 @@ def simulate_grasps(
     MissingExtraError
         If mujoco or coacd is not installed.
     """
-    from ..io import FORMAT, read_grasps
+    from ..io import READABLE_FORMATS, read_grasps
     from ..objects import load_object
 
     t_start = time.perf_counter()
@@ -270,8 +270,9 @@ def simulate_grasps(
     base: Path | None = None
     if isinstance(grasps, Mapping):
         doc: Mapping[str, Any] = grasps
-        if doc.get("format") != FORMAT:
-            raise GraspFileError(f"format is {doc.get('format')!r}, expected {FORMAT!r}.",
+        if doc.get("format") not in READABLE_FORMATS:
+            raise GraspFileError(f"format is {doc.get('format')!r}, expected one of "
+                                 f"{READABLE_FORMATS!r}.",
                                  field="format", fix="pass a document written by "
                                  "'isfgrasp plan'.")
     else:
