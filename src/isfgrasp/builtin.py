@@ -421,16 +421,8 @@ def write_gripper_package(params: GripperParams, directory: Path) -> Path:
         smallest opening.
     """
     directory = Path(directory)
+    build = _build_for(params)
     (directory / "meshes").mkdir(parents=True, exist_ok=True)
-    if isinstance(params, ParallelJawParams):
-        build = _parallel_jaw(params)
-    elif isinstance(params, PivotJawParams):
-        build = _pivot_jaw(params)
-    elif isinstance(params, ThreeFingerParams):
-        build = _three_finger(params)
-    else:
-        raise InputError("expected ParallelJawParams, PivotJawParams or ThreeFingerParams, "
-                         f"got {params!r}.")
     for filename, mesh in build.meshes.items():
         mesh.export(directory / "meshes" / filename)
     name = params.name
@@ -441,6 +433,18 @@ def write_gripper_package(params: GripperParams, directory: Path) -> Path:
 
 
 # ------------------------------------------------------------------------- generators
+
+
+def _build_for(params: GripperParams) -> _Build:
+    """Meshes, links and joints of a built-in (also used by :mod:`isfgrasp.genset`)."""
+    if isinstance(params, ParallelJawParams):
+        return _parallel_jaw(params)
+    if isinstance(params, PivotJawParams):
+        return _pivot_jaw(params)
+    if isinstance(params, ThreeFingerParams):
+        return _three_finger(params)
+    raise InputError("expected ParallelJawParams, PivotJawParams or ThreeFingerParams, "
+                     f"got {params!r}.")
 
 
 @dataclass
