@@ -82,6 +82,8 @@ def cmd_run(args: argparse.Namespace) -> None:
         rows = json.loads(out.read_text())["rows"]
     done = {(r["gripper"], r["part"]) for r in rows}
     start = time.time()
+    two_names = [n for n, (p, _) in genset.GRIPPERS.items()
+                 if not isinstance(p, genset.ThreeFingerParams)]
     with tempfile.TemporaryDirectory() as tmp:
         for name, (params, conv) in genset.GRIPPERS.items():
             g = load_gripper(genset.write_variant(params, conv, Path(tmp)))
@@ -89,8 +91,10 @@ def cmd_run(args: argparse.Namespace) -> None:
             if (args.two_finger_only and three) or (args.three_finger_only and not three):
                 continue
             lo, hi = aperture_range(g)
-            for p in parts:
+            for i, p in enumerate(parts):
                 if (name, p.name) in done:
+                    continue
+                if args.diagonal and not three and two_names[i % len(two_names)] != name:
                     continue
                 fits = lo + 0.002 <= p.thinnest <= hi - 0.002
                 if three and not fits:
@@ -192,6 +196,8 @@ def main() -> None:
     run.add_argument("--two-finger-only", action="store_true")
     run.add_argument("--three-finger-only", action="store_true")
     run.add_argument("--resume", action="store_true", help="keep the pairs already in the file")
+    run.add_argument("--diagonal", action="store_true",
+                     help="two fingers: part i with two-finger gripper i mod n only")
     rep = sub.add_parser("report")
     rep.add_argument("--samples", type=int, default=60)
     rep.add_argument("--oracle-samples", type=int, default=1500)

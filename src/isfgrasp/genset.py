@@ -53,7 +53,7 @@ from .builtin import (
 from .frames import random_rotations
 
 __all__ = ["Convention", "GenPart", "GRIPPERS", "parts", "write_variant", "thinnest_side",
-           "PLAIN"]
+           "PLAIN", "ThreeFingerParams"]
 
 Array = NDArray[np.float64]
 

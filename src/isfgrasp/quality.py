@@ -45,7 +45,7 @@ class SettleResult:
 
 
 def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: float = 0.00025,
-           iterations: int = 10, tolerance: float = 1e-4, max_step: float = 0.002) -> SettleResult:
+           iterations: int = 10, tolerance: float = 2e-5, max_step: float = 0.002) -> SettleResult:
     """Open/close the fingers and shift the palm so every finger link sits ``clearance``
     off the object (see module docstring).
 
