@@ -124,7 +124,8 @@ def test_names_and_table() -> None:
 
 
 def test_unknown_name_lists_known_names(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match="known: flat, groove-r10, pivot-jaw, three-finger, three-finger-2j, vblock"):
+    with pytest.raises(InputError, match="known: flat, groove-r10, pivot-jaw, three-finger, "
+                       "three-finger-2j, vblock"):
         builtin_gripper_path("groove-r11", cache_dir=tmp_path)
 
 

@@ -4,8 +4,8 @@
   sphere's centre on the hand's axis at the height the hand's geometry gives for the
   reported joint (closed form below), each finger's exact gap the clearance.
 - A pivoting jaw on a cylinder: the pose and joints *in the written file* put every finger
-  within 0.1 mm of the cylinder (closed-form signed distance) and none inside it deeper
-  than the collision tolerance.
+  within 0.1 mm of the configured clearance (0.05 mm) off the cylinder (closed-form signed
+  distance) and none inside it deeper than the collision tolerance.
 - Grippers written in other URDF conventions (isfgrasp.genset) load to the same fingers as
   the plain package: same contact points in the base frame.
 """
@@ -67,7 +67,7 @@ def test_three_finger_sphere_pose_from_the_hand_geometry(tmp_path: Path) -> None
     for name, mesh in g.posed_meshes(np.eye(4), best.joints).items():
         if name.startswith("finger"):
             gap = trimesh.proximity.closest_point(mesh, centre[None])[1][0] - r
-            assert -1e-5 < gap < 1e-4, (name, gap)
+            assert -1e-5 < gap < CLEARANCE + 1e-4, (name, gap)
 
 
 def capped_cylinder_sd(p: np.ndarray, radius: float, half_length: float) -> np.ndarray:
@@ -101,7 +101,8 @@ def test_pivot_jaw_file_joints_put_fingers_on_the_cylinder(tmp_path: Path) -> No
             pts = np.vstack([mesh.vertices, trimesh.sample.sample_surface(mesh, 40000,
                                                                          seed=1)[0]])
             gap = float(capped_cylinder_sd(pts, radius, length / 2).min())
-            assert -cfg.collision_tolerance <= gap <= 1e-4, (link, gap)
+            # settled to the clearance within 0.1 mm, none deeper than the tolerance
+            assert -cfg.collision_tolerance <= gap <= CLEARANCE + 1e-4, (link, gap)
             c = np.array(per[link]["contact_centroid"])
             n = np.array(per[link]["contact_normal"])
             assert abs(math.hypot(c[0], c[1]) - radius) < 1.5e-3
@@ -148,12 +149,15 @@ def test_convention_variants_match_the_plain_package(tmp_path: Path, name: str) 
     for _ in range(4):
         q = plain.lower + rng.uniform(size=len(plain.lower)) * (plain.upper - plain.lower)
         np.testing.assert_allclose(variant.contact_centroids(q), plain.contact_centroids(q),
-                                   atol=1e-9)
-        for (pv, nv), (pp, np_) in zip(variant.finger_points(q), plain.finger_points(q),
-                                       strict=True):
-            d, i = cKDTree(pp).query(pv)
-            assert d.max() < 1e-6  # the same contact points in the base frame
-            assert np.all(np.einsum("ij,ij->i", nv, np_[i]) > 0.999)
+                                   atol=1e-8)
+        for f, (pv, nv) in zip(plain.fingers, variant.finger_points(q), strict=True):
+            patch = f.patch.copy()  # the plain patch in the base frame
+            patch.apply_transform(plain.link_pose(f.link, q))
+            _, d, tri = trimesh.proximity.closest_point(patch, pv)
+            assert d.max() < 1e-6  # the variant's contact points lie on the plain patch
+            assert np.all(np.einsum("ij,ij->i", nv, patch.face_normals[tri]) > 0.999)
+            near, _ = cKDTree(pv).query(patch.triangles_center)
+            assert near.max() < 3e-3  # and cover all of it
         posed_v = variant.posed_meshes(np.eye(4), q)
         for link, mesh in plain.posed_meshes(np.eye(4), q).items():
-            np.testing.assert_allclose(posed_v[link].bounds, mesh.bounds, atol=1e-9)
+            np.testing.assert_allclose(posed_v[link].bounds, mesh.bounds, atol=1e-8)

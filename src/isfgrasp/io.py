@@ -30,8 +30,8 @@ if TYPE_CHECKING:
     from .gripper import Gripper
     from .planner import Grasp, PlanResult
 
-__all__ = ["FORMAT", "READABLE_FORMATS", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text",
-           "atomic_write_bytes"]
+__all__ = ["FORMAT", "READABLE_FORMATS", "grasps_document", "write_grasps", "read_grasps",
+           "atomic_write_text", "atomic_write_bytes"]
 
 FORMAT = "isfgrasp.grasps/2"
 READABLE_FORMATS = ("isfgrasp.grasps/1", FORMAT)
