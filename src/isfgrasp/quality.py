@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .collision import NEAR, Collider
+from .collision import Collider
 from .frames import transform_points
 
 if TYPE_CHECKING:
@@ -85,40 +85,25 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     near_at = T[:3, 3].copy()
     active = np.zeros(len(geo.links), dtype=np.bool_)
     active[slot] = True
-    # The gap of a finger is the least of two upper bounds: the object's points in the
-    # link's distance grid (sparse object samples miss the closest point between them) and
-    # the link's surface samples against the object's tangent planes (misses between link
-    # samples); their minimum is within a few hundredths of a millimetre on the builtins.
-    finger_rows = np.concatenate([np.flatnonzero(geo.sample_link == s_) for s_ in slot])
-    finger_owner = np.concatenate([np.full(np.count_nonzero(geo.sample_link == s_), fi)
-                                   for fi, s_ in enumerate(slot)])
     best_worst = np.inf
     for it in range(iterations + 1):  # the last round only measures the returned pose
         if np.linalg.norm(T[:3, 3] - near_at) > 0.005:  # moved far: gather points again
             near = collider.points_near(T, q, margin=0.01)
             near_at = T[:3, 3].copy()
         vals, args = collider.object_in_links(T, q, points=near, active=active)
-        sd, dist, nn = collider.link_sample_distances(T, q, rows=finger_rows)
-        sd = np.where(dist < NEAR, sd, np.inf)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
         for fi, f in enumerate(g.fingers):
             M = T @ poses[f.link_index]
-            mine = np.flatnonzero(finger_owner == fi)
-            j = int(mine[np.argmin(sd[mine])])
-            if args[slot[fi]] < 0 and not np.isfinite(sd[j]):
+            if args[slot[fi]] < 0:
                 gap = 0.002
                 a_world = M[:3, :3] @ patch_normals[fi]
                 witness = f.centroid
-            elif args[slot[fi]] >= 0 and vals[slot[fi]] <= sd[j]:
+            else:
                 gap = float(vals[slot[fi]])
                 y = near[args[slot[fi]]]
                 witness = M[:3, :3].T @ (y - M[:3, 3])
                 a_world = M[:3, :3] @ collider.link_normal(slot[fi], witness)
-            else:  # a link sample is closer to the surface (point-to-plane) than any point
-                gap = float(sd[j])
-                witness = geo.samples[finger_rows[j]]
-                a_world = -collider.index.normals[nn[j]]
             gaps[fi] = gap
             J = g.table.point_jacobian(f.link_index, q, witness[None, :])[0]
             rows.append(-np.concatenate([(a_world @ T[:3, :3] @ J) * scale, a_world @ basis]))
