@@ -1,6 +1,6 @@
 """The grasps in 3-D: one self-contained HTML file (``isfgrasp view``).
 
-:func:`write_viewer` reads a grasps file (``isfgrasp.grasps/1``), loads the object and
+:func:`write_viewer` reads a grasps file (``isfgrasp.grasps/1`` or ``/2``), loads the object and
 the gripper it names, and writes one HTML page that needs no network: the geometry is
 embedded as base64 arrays and drawn by a small WebGL renderer shipped with the package
 (``data/viewer/viewer.js``, no third-party code). The page shows
