@@ -319,7 +319,8 @@ def ipfo(  # type: ignore[no-untyped-def]
     qq, nq, alpha, pen_weight, delta_e, max_iter
 ):
     """IPFO (paper Alg. 1) on fixed correspondences: alternate palm and finger steps until
-    the RMS error drops by less than ``delta_e`` (metres). A step that raises the error
+    the stopping error ``sqrt(E / m)`` (root mean of the weighted objective, ``alpha`` as
+    metres) drops by less than ``delta_e`` (metres). A step that raises the error
     is undone. Returns ``(T, q, rms_error, iterations)``."""
     m = sel.shape[0]
     pw = np.empty((m, 3))
@@ -416,11 +417,14 @@ def isf(  # type: ignore[no-untyped-def]
     the ratio ``eta`` of successive displacement norms, and outlier distance
     ``outlier0 * 2**l``. ``hist`` (H, 4) receives per iteration (level, mean point-to-plane
     distance of the kept pairs, kept pairs, IPFO iterations). Returns ``(T, q, n_hist,
-    ok)``; ``ok`` is False when some iteration had fewer than ``min_pairs`` pairs.
+    ok, converged)``; ``ok`` is False when some iteration had fewer than ``min_pairs``
+    pairs; ``converged`` is True when ``ok`` and the finest level stopped because ``eta``
+    came within its tolerance of 1 (not on its iteration cap).
     """
     owner = -np.ones(obj_p.shape[0], dtype=np.int64)
     nh = 0
     ok = True
+    converged = False
     for l in range(n_levels - 1, -1, -1):
         rows = level_rows[level_start[l]:level_start[l + 1]]
         n = rows.shape[0]
@@ -496,4 +500,6 @@ def isf(  # type: ignore[no-untyped-def]
                 eta = e_s / e_sp
         if not ok:
             break
-    return T, q, nh, ok
+        if l == 0:
+            converged = 1.0 - eps_l <= eta <= 1.0 + eps_l
+    return T, q, nh, ok, converged

@@ -34,10 +34,8 @@ to ``p2`` with a uniformly random roll about that axis, and shifted so its conta
 for collision and its coverage and opposition measured exactly as in
 :meth:`Planner.run_sample`.
 
-``fit_error`` is :func:`isfgrasp.quality.fit_statistics` at the *settled* pose (the
-planner takes it at the ISF pose just before settling, which lies within the settle
-motion of it; the placed pose here is only a proposal and would say nothing about the
-grasp). Each grasp's ``fit`` is a :class:`FitResult` of the placed pose with
+``fit_error`` and ``contact_score`` are measured at the *settled* pose, as the planner
+measures them. Each grasp's ``fit`` is a :class:`FitResult` of the placed pose with
 ``converged=True``, no iterations, an empty history and that error.
 
 Every random draw comes from ``numpy.random.default_rng(config.seed)``: first the pair
@@ -334,7 +332,7 @@ def _evaluate(scene: Scene, gripper: Gripper, cfg: PlanConfig, placed: Placement
     fit = FitResult(placed.gripper2object, placed.joints, float("nan"), True, 0,
                     np.zeros((0, 4)))
     grasp = Planner(gripper, cfg).evaluate(scene, placed.gripper2object, placed.joints, fit=fit,
-                                           cluster=-1, sample=sample, error_at_grasp=True)
+                                           cluster=-1, sample=sample)
     return replace(grasp, fit=replace(fit, error=grasp.fit_error))
 
 

@@ -16,9 +16,12 @@ prismatic/revolute joints (the paper's 1-DoF jaw is the special case):
   translation ``t`` (motion ``p -> c + exp(r)(p - c) + t`` about the centroid ``c`` of the
   pairs; the exponential map keeps ``R`` a rotation); the finger step solves a bounded
   least squares over the actuated joints with the contact-point Jacobians (for one joint
-  it is the paper's clamped closed form). They alternate until the RMS error (metres)
-  drops by less than ``delta_e``. The paper gives ``delta_e = 1e-5`` without units; on
-  the RMS error in metres it means 10 micrometres.
+  it is the paper's clamped closed form). They alternate until the stopping error
+  ``e = sqrt(E / s)`` (``s`` kept pairs: the root mean of the *weighted* objective above,
+  penetration weights and normal term included, ``alpha`` read as a length in metres)
+  drops by less than ``delta_e``. The paper gives ``delta_e = 1e-5`` without units;
+  isfgrasp applies it to ``e`` in metres (10 micrometres). ``e`` is not the fit error:
+  that is the unweighted mean point-to-plane distance of the kept pairs.
 - ISF: a pyramid of ``levels`` finger-sample resolutions, coarsest first; level ``l`` has
   about ``n / 2**l`` samples, at most ``I0 / 2**l`` iterations, tolerance
   ``eps0 * 2**l`` on ``eta`` (the ratio of successive displacement norms of the level's
@@ -72,7 +75,9 @@ class FitConfig:
     alpha : float
         Weight of the normal-alignment term (paper: 0.01).
     delta_e : float, metres
-        IPFO stops when the RMS error drops by less than this (paper: 1e-5).
+        IPFO stops when its stopping error, the root mean of the weighted objective
+        ``sqrt(mean(w^2 r^2 + alpha^2 (n_p . n_q + 1)^2))`` (``alpha`` as metres), drops
+        by less than this (paper: 1e-5).
     levels : int
         Pyramid levels L (paper: 4).
     max_iterations : int
@@ -268,7 +273,7 @@ class IPFOResult:
 
     gripper2object: Array
     joints: Array
-    rms_error: float  # metres
+    rms_error: float  # metres: root mean weighted objective (the stopping error)
     iterations: int
 
 
@@ -283,13 +288,18 @@ class FitResult:
     joints : (k,) float
         Final actuated joint values.
     error : float, metres
-        Mean point-to-plane distance of the kept pairs at the last iteration.
+        Mean point-to-plane distance of the kept pairs at the last iteration (the final
+        ISF iterate, before the planner settles the fingers).
     converged : bool
-        False when the run ran out of correspondences.
+        True when every iteration kept enough pairs and the finest level stopped because
+        ``eta`` came within its tolerance of 1, not on its iteration cap.
     iterations : int
         ISF iterations over all levels.
     history : (iterations, 4) float
         Per iteration: level, mean distance (m), kept pairs, IPFO iterations.
+    enough_pairs : bool
+        False when some iteration kept fewer than ``min_pairs`` pairs (the run was
+        abandoned there).
     """
 
     gripper2object: Array
@@ -298,6 +308,7 @@ class FitResult:
     converged: bool
     iterations: int
     history: Array = field(repr=False)
+    enough_pairs: bool = True
 
 
 def _kin(gripper: Gripper) -> tuple[NDArray[Any], ...]:
@@ -395,7 +406,7 @@ def isf(index: ObjectIndex, gripper: Gripper, fingers: FingerSet, gripper2object
     hist = np.zeros((sum(max(1, int(cfg.max_iterations / 2**lv)) for lv in range(cfg.levels)),
                      4))
     g = index.grid
-    T, qn, nh, ok = K.isf(
+    T, qn, nh, ok, conv = K.isf(
         np.ascontiguousarray(gripper2object, np.float64), np.ascontiguousarray(q, np.float64),
         gripper.table.lower, gripper.table.upper, *_kin(gripper), fingers.finger_links,
         fingers.points, fingers.normals, fingers.finger_of_row, fingers.level_rows,
@@ -405,4 +416,4 @@ def isf(index: ObjectIndex, gripper: Gripper, fingers: FingerSet, gripper2object
         cfg.ipfo_max_iterations, cfg.min_pairs, hist)
     h = hist[:nh].copy()
     err = float(h[-1, 1]) if nh else float("inf")
-    return FitResult(np.asarray(T), np.asarray(qn), err, bool(ok), int(nh), h)
+    return FitResult(np.asarray(T), np.asarray(qn), err, bool(conv), int(nh), h, bool(ok))

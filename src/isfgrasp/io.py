@@ -54,6 +54,13 @@ def _grasp_entry(rank: int, grasp: Grasp, gripper: Gripper, executable: bool) ->
         "joints": {n: float(v) for n, v in zip(gripper.joint_names, grasp.joints, strict=True)},
         "width": float(grasp.width),
         "fit_error_mm": float(grasp.fit_error * 1e3),
+        "contact_score_mm": float(grasp.contact_score * 1e3),
+        "contact_error_mm": {f.link: float(e * 1e3) for f, e in zip(
+            gripper.fingers, grasp.contact_errors, strict=True)} if len(grasp.contact_errors)
+        else None,
+        "isf_fit_error_mm": (float(grasp.isf_fit_error * 1e3) if np.isfinite(grasp.isf_fit_error)
+                             else None),
+        "isf_converged": bool(grasp.fit.converged),
         "coverage": {f.link: float(c) for f, c in zip(gripper.fingers, grasp.coverage,
                                                       strict=True)},
         "collision_free": bool(grasp.collision_free),
@@ -77,7 +84,7 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
     if include_colliding:
         chosen = {id(g) for g in grasps}
         rest = [g for g in result.samples if id(g) not in chosen and np.isfinite(g.fit_error)]
-        rest.sort(key=lambda g: (not g.collision_free, g.fit_error))
+        rest.sort(key=lambda g: (not g.collision_free, g.contact_score))
         grasps += rest
     n_free = result.n_collision_free
     plan_s = result.timing["plan_s"]
@@ -99,7 +106,7 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    "coverage_distance_m": cfg.coverage_distance,
                    "grip_force_n": cfg.grip_force, "hold_safety": cfg.hold_safety,
                    "friction": cfg.friction, "contact_distance_m": cfg.contact_distance,
-                   "rank_by": cfg.rank_by},
+                   "rank_by": cfg.rank_by, "score_truncation_m": cfg.score_truncation},
         "timing": {"preprocess_s": result.timing["preprocess_s"], "plan_s": plan_s,
                    "total_s": total_s if total_s is not None else
                    result.timing["preprocess_s"] + plan_s,

@@ -5,9 +5,10 @@ For each of ``samples`` draws: choose the k-means centre of least average regret
 random orientation, run ISF from there, settle the fingers onto the surface (see
 :mod:`isfgrasp.quality`), check the whole posed gripper for collision, measure each
 finger's coverage and the grip force it needs to hold the part (:mod:`isfgrasp.hold`),
-and update the regret with the ISF error and the collision penalty. Grasps that are
-collision-free, oppose, and need at most ``grip_force / hold_safety`` are ranked (those
-covering ``preferred_coverage`` first, then by fit error), near-duplicates merged.
+and update the regret with the contact score of the settled grasp
+(:mod:`isfgrasp.score`) and the collision penalty. Grasps that are collision-free, oppose,
+and need at most ``grip_force / hold_safety`` are ranked (those covering
+``preferred_coverage`` first, then by contact score), near-duplicates merged.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from .frames import random_rotations
 from .hold import GRAVITY, finger_contacts, mass_properties, required_grip_force
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
+from .score import contact_score
+from .search import aligned_rotations, local_axes, patch_axis, perturbed_start
 from .sampling import RegretSampler, kmeans_centres, start_pose
 
 if TYPE_CHECKING:
@@ -97,7 +100,17 @@ class PlanConfig:
         Finger samples this close to the surface at the settled grasp count as contacts.
     rank_by : {"hold", "fit"}
         Order of the executable grasps: least predicted holding force first ("hold"), or
-        least fit error first ("fit", the paper's).
+        least contact score first ("fit").
+    score_truncation : float, metres
+        Truncation of the contact score (:mod:`isfgrasp.score`): a finger sample farther
+        than this from where it should sit counts this much.
+    axis_starts : float
+        Share of the fresh starts (two fingers) whose orientation candidates align the
+        patch axis with the part's local principal axes (:mod:`isfgrasp.search`) instead
+        of being drawn at random.
+    local_starts : float
+        Once a cluster has a collision-free grasp that touches with every finger, this
+        share of its later samples start from that cluster's best grasp, moved a little.
     """
 
     samples: int = 60
@@ -124,6 +137,9 @@ class PlanConfig:
     object_mass: float | None = None
     contact_distance: float = 0.001
     rank_by: str = "fit"
+    score_truncation: float = 0.0015
+    axis_starts: float = 0.5
+    local_starts: float = 0.5
 
     def validate(self) -> None:
         self.fit.validate()
@@ -140,6 +156,9 @@ class PlanConfig:
             ("object_mass", self.object_mass is None or self.object_mass > 0),
             ("contact_distance", self.contact_distance > 0),
             ("rank_by", self.rank_by in ("hold", "fit")),
+            ("score_truncation", self.score_truncation > 0),
+            ("axis_starts", 0 <= self.axis_starts <= 1),
+            ("local_starts", 0 <= self.local_starts <= 1),
         ]:
             if not ok:
                 raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
@@ -159,9 +178,10 @@ class Grasp:
         Actuated joint values (order of ``gripper.joint_names``).
     width : float, metres
     fit_error : float, metres
-        Mean point-to-plane distance of the finest-level kept pairs at the ISF result.
+        Mean point-to-plane distance (unweighted) of the finest-level kept pairs at the
+        grasp (the settled pose and joints).
     kept_fraction : float
-        Fraction of contact samples kept by the finest-level filter.
+        Fraction of contact samples kept by the finest-level filter at the grasp.
     coverage : (F,) float
         Per finger, fraction of the patch within ``coverage_distance`` of the surface at
         the grasp.
@@ -178,6 +198,15 @@ class Grasp:
         Grip force per finger the grasp needs to hold the object's weight in every
         direction (:func:`isfgrasp.hold.required_grip_force`); inf when it cannot hold or
         was not evaluated (colliding, a finger without contact, unopposed).
+    contact_score : float, metres
+        The contact score at the grasp (:func:`isfgrasp.score.contact_score`): mean
+        truncated residual over every finger sample; what the regret learns from and
+        what ranks grasps. The truncation when ISF failed.
+    contact_errors : (F,) float, metres
+        The contact score of each finger.
+    isf_fit_error : float, metres
+        Mean point-to-plane distance of the kept pairs at the final ISF iterate
+        (``fit.error``), before settling.
     """
 
     gripper2object: Array
@@ -193,6 +222,9 @@ class Grasp:
     fit: FitResult = field(repr=False)
     opposition: float = 0.0
     hold_force: float = float("inf")
+    contact_score: float = float("inf")
+    contact_errors: Array = field(default_factory=lambda: np.zeros(0))
+    isf_fit_error: float = float("inf")
 
     def executable(self, min_coverage: float, max_opposition: float = MAX_OPPOSITION,
                    max_hold_force: float = float("inf")) -> bool:
@@ -277,17 +309,20 @@ class Planner:
         """ISF from ``start`` then :meth:`evaluate`."""
         g = self.gripper
         fit = isf(scene.index, g, scene.fingers, start, q0, self.config.fit)
-        if not fit.converged or not np.isfinite(fit.error):
+        if not fit.enough_pairs or not np.isfinite(fit.error):
+            tau = self.config.score_truncation
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
-                         np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0)
+                         np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0,
+                         contact_score=tau, contact_errors=np.full(len(g.fingers), tau),
+                         isf_fit_error=fit.error)
         return self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit, cluster=cluster,
                              sample=sample)
 
     def evaluate(self, scene: Scene, gripper2object: Array, q: Array, *, fit: FitResult,
-                 cluster: int = -1, sample: int = -1, error_at_grasp: bool = False) -> Grasp:
+                 cluster: int = -1, sample: int = -1) -> Grasp:
         """Turn a proposed pose into a grasp: settle, collision (exact-test touch-up),
-        coverage, opposition, and the fit error at the proposed pose (or, with
-        ``error_at_grasp``, at the settled grasp)."""
+        coverage, opposition, holding force, and the contact score and fit error at the
+        settled grasp."""
         cfg = self.config
         g = self.gripper
         st = settle(scene.collider, gripper2object, q, clearance=cfg.clearance)
@@ -310,13 +345,16 @@ class Planner:
                                        distance=cfg.contact_distance)
             hold = required_grip_force(contacts, scene.com, scene.mass * GRAVITY,
                                        friction=cfg.friction)
-        T_err, q_err = (st.gripper2object, st.joints) if error_at_grasp else (gripper2object, q)
-        stats = fit_statistics(scene.index, g, scene.fingers, T_err, q_err,
+        stats = fit_statistics(scene.index, g, scene.fingers, st.gripper2object, st.joints,
                                outlier_distance=cfg.fit.outlier_distance,
                                normal_cos=cfg.fit.normal_cos)
+        sc = contact_score(scene.index, g, scene.fingers, st.gripper2object, st.joints,
+                           truncation=cfg.score_truncation, clearance=cfg.clearance,
+                           normal_cos=cfg.fit.normal_cos)
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
                      stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
-                     opp, hold)
+                     opp, hold, contact_score=sc.score, contact_errors=sc.per_finger,
+                     isf_fit_error=fit.error)
 
     def _pick_start(self, scene: Scene, centre: Array, rotations: Array, contact_centre: Array,
                     q0: Array) -> Array:
@@ -355,14 +393,32 @@ class Planner:
         sampler = RegretSampler(scene.centres, gamma=cfg.gamma)
         q0 = np.array(g.initial, dtype=np.float64)
         centre0 = g.contact_center(q0)
-        fail_error = cfg.fit.outlier_distance * 2.0 ** (cfg.fit.levels - 1)
         records: list[Grasp] = []
+        rng_s = np.random.default_rng([cfg.seed, 1])  # the paper's draws stay as they were
+        patch = patch_axis(g, q0)
+        closing = g.closing_axis(q0) if patch is not None else None
+        radius = 0.5 * max(g.width(g.lower), g.width(g.upper)) + 0.005
+        axes = [local_axes(scene.prepared.points, c, radius) for c in scene.centres]
+        best: dict[int, Grasp] = {}
         for i in range(cfg.samples):
             k = sampler.choose()
-            start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
+            u, v = rng_s.random(2)
+            if closing is not None and patch is not None and k in best and u < cfg.local_starts:
+                b = best[k]
+                c_obj = b.gripper2object[:3, :3] @ g.contact_center(b.joints) \
+                    + b.gripper2object[:3, 3]
+                start = perturbed_start(b.gripper2object, closing, patch, c_obj, rng_s)
+            elif closing is not None and patch is not None and v < cfg.axis_starts:
+                rots = aligned_rotations(axes[k], closing, patch, rng_s)
+                start = self._pick_start(scene, scene.centres[k], rots, centre0, q0)
+            else:
+                start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
             grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
-            err = grasp.fit.error if np.isfinite(grasp.fit.error) else fail_error
-            sampler.update(k, min(err, fail_error), not grasp.collision_free)
+            if (grasp.collision_free and np.all(grasp.coverage > 0)
+                    and (k not in best or _better(grasp, best[k], cfg.preferred_coverage))):
+                best[k] = grasp
+            sampler.update(k, min(grasp.contact_score, cfg.score_truncation),
+                           not grasp.collision_free)
             records.append(grasp)
         ranked = rank_grasps(records, min_coverage=cfg.min_coverage,
                              merge_distance=cfg.merge_distance,
@@ -374,6 +430,13 @@ class Planner:
                  cfg.samples, plan_s, sum(r.collision_free for r in records), len(ranked))
         return PlanResult(ranked, records, {"preprocess_s": scene.preprocess_s, "plan_s": plan_s},
                           cfg, scene)
+
+
+def _better(a: Grasp, b: Grasp, preferred_coverage: float) -> bool:
+    """``a`` ranks before ``b`` by (preferred-coverage tier, contact score)."""
+    ta = not bool(np.all(a.coverage >= preferred_coverage))
+    tb = not bool(np.all(b.coverage >= preferred_coverage))
+    return (ta, a.contact_score) < (tb, b.contact_score)
 
 
 def object_mass(obj: ObjectData, *, density: float, mass: float | None = None
@@ -408,13 +471,13 @@ def rank_grasps(records: list[Grasp], *, min_coverage: float, merge_distance: fl
                 merge_angle_deg: float, max_hold_force: float = float("inf"),
                 rank_by: str = "fit", preferred_coverage: float = 0.0) -> list[Grasp]:
     """Executable grasps: those whose every finger covers ``preferred_coverage`` first,
-    then the others; within each, least fit error first (``rank_by="fit"``, the paper's;
-    ties by holding force) or least predicted holding force first (``"hold"``). Each is
+    then the others; within each, least contact score first (``rank_by="fit"``; ties by
+    holding force) or least predicted holding force first (``"hold"``). Each is
     dropped if a better one lies within ``merge_distance`` and ``merge_angle_deg``."""
     def key(r: Grasp) -> tuple[bool, float, float]:
         tier = not bool(np.all(r.coverage >= preferred_coverage))
-        return ((tier, r.hold_force, r.fit_error) if rank_by == "hold"
-                else (tier, r.fit_error, r.hold_force))
+        return ((tier, r.hold_force, r.contact_score) if rank_by == "hold"
+                else (tier, r.contact_score, r.hold_force))
 
     good = sorted((r for r in records if r.executable(min_coverage,
                                                       max_hold_force=max_hold_force)), key=key)
