@@ -172,8 +172,8 @@ def test_plan_on_box_keeps_axis_along_a_face_normal(box_scene: Scene, groove: Gr
             assert abs(axis[2]) < 1e-6
         assert g.fit.converged and g.fit.history.shape == (0, 4) and g.cluster == -1
         assert g.fit.error == g.fit_error
-    # ranked as the planner ranks: fingers covering the preferred fraction first, then fit
-    keys = [(not bool(np.all(g.coverage >= res.config.preferred_coverage)), g.fit_error)
+    # ranked as the planner ranks: fingers covering the preferred fraction first, then score
+    keys = [(not bool(np.all(g.coverage >= res.config.preferred_coverage)), g.contact_score)
             for g in res.grasps]
     assert keys == sorted(keys)
 

@@ -51,9 +51,9 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
     assert abs(g["width"] - 2 * g["joints"]["finger_joint"]) < 1e-6
     # metres in the file: the capsule is 18 mm thick, so the jaw is about that wide
     assert 0.012 < g["width"] < 0.026
-    # ranked: fingers covering the preferred fraction first, then by fit error
+    # ranked: fingers covering the preferred fraction first, then by contact score
     pref = doc["config"]["preferred_coverage"]
-    keys = [(min(e["coverage"].values()) < pref, e["fit_error_mm"]) for e in doc["grasps"]]
+    keys = [(min(e["coverage"].values()) < pref, e["contact_score_mm"]) for e in doc["grasps"]]
     assert keys == sorted(keys)
     assert all(e["hold_force_n"] is not None and e["hold_force_n"] <= 0.5 *
                doc["config"]["grip_force_n"] for e in doc["grasps"] if e["executable"])

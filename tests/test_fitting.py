@@ -471,3 +471,22 @@ def test_settle_gaps_describe_the_returned_pose(groove_y10, cylinder_scene) -> N
     # accurate far below their pitch; 0.1 mm is a fifth of the settle window
     truth = finger_clearances(g, result.gripper2object, result.joints, mesh)
     np.testing.assert_allclose(result.gaps, truth, atol=1e-4)
+
+
+def test_converged_means_converged_and_enough_pairs_is_separate(groove_y10,
+                                                                cylinder_scene) -> None:
+    """On the cylinder from near the fit: with the paper's iteration caps ISF stops on its
+    tolerance (converged); capped at one iteration per level it cannot (eta needs two), yet
+    it kept its pairs; started 10 cm away it finds none."""
+    g = groove_y10
+    _, _, index = cylinder_scene
+    fs = fitting.finger_set(g, 4)
+    start = perturb(cylinder_grasp_pose(), np.radians(5) * np.array([1.0, 0.0, 0.0]),
+                    np.array([0.001, 0.0, 0.0]))
+    q0 = np.array([0.011])
+    full = fitting.isf(index, g, fs, start, q0)
+    assert full.converged and full.enough_pairs
+    capped = fitting.isf(index, g, fs, start, q0, fitting.FitConfig(max_iterations=1))
+    assert capped.enough_pairs and not capped.converged
+    far = fitting.isf(index, g, fs, perturb(start, np.zeros(3), np.array([0.1, 0.0, 0.0])), q0)
+    assert not far.enough_pairs and not far.converged

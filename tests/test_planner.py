@@ -137,13 +137,13 @@ def cfg_kappa() -> float:
     return KAPPA
 
 
-def test_ranking_is_by_fit_error_and_duplicates_are_merged() -> None:
+def test_ranking_is_by_contact_score_and_duplicates_are_merged() -> None:
     gripper = load_gripper(builtin_gripper_path("groove-r10"))
     mesh = trimesh.creation.cylinder(radius=0.01, height=0.06, sections=64)
     cfg = PlanConfig(samples=30, seed=0)
     result = Planner(gripper, cfg).plan(object_from_mesh(mesh))
-    # fingers covering the preferred fraction first, then the rest; by fit error in each
-    keys = [(not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.fit_error)
+    # fingers covering the preferred fraction first, then the rest; by contact score in each
+    keys = [(not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.contact_score)
             for g in result.grasps]
     assert keys == sorted(keys)
     assert not keys[0][0]
@@ -154,8 +154,10 @@ def test_ranking_is_by_fit_error_and_duplicates_are_merged() -> None:
                 (np.trace(a.gripper2object[:3, :3].T @ b.gripper2object[:3, :3]) - 1) / 2,
                 -1, 1)))
             assert close >= cfg.merge_distance or ang >= cfg.merge_angle_deg
-    # a cylinder of the groove's radius: the best grasp fits it almost exactly
-    assert result.grasps[0].fit_error < 2e-4
+    # a cylinder of the groove's radius: the best grasp fits it almost exactly, its fingers
+    # settled the clearance off the surface
+    assert result.grasps[0].contact_score < 1e-4
+    assert abs(result.grasps[0].fit_error - cfg.clearance) < 1e-4
     assert result.grasps[0].coverage.min() > 0.9
 
 

@@ -141,6 +141,7 @@ class PlanConfig:
     score_truncation: float = 0.0015
     axis_starts: float = 0.5
     local_starts: float = 0.5
+    refit: bool = False
 
     def validate(self) -> None:
         self.fit.validate()
@@ -365,6 +366,18 @@ class Planner:
                 break
         return self.constraints.check(scene, grasp)
 
+    def _refit(self, scene: Scene, grasp: Grasp) -> Grasp:
+        """ISF again from the settled grasp (the fingers just touching), settled again;
+        the better of the two by contact score."""
+        fit = isf(scene.index, self.gripper, scene.fingers, grasp.gripper2object, grasp.joints,
+                  self.config.fit)
+        if not fit.enough_pairs or not np.isfinite(fit.error):
+            return grasp
+        again = self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit,
+                              cluster=grasp.cluster, sample=grasp.sample)
+        ok = again.collision_free and np.all(again.coverage > 0)
+        return again if ok and again.contact_score < grasp.contact_score else grasp
+
     def evaluate(self, scene: Scene, gripper2object: Array, q: Array, *, fit: FitResult,
                  cluster: int = -1, sample: int = -1) -> Grasp:
         """Turn a proposed pose into a grasp: settle, collision (exact-test touch-up),
@@ -466,6 +479,8 @@ class Planner:
             grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
             if (grasp.collision_free and np.all(grasp.coverage > 0)
                     and (k not in best or _better(grasp, best[k], cfg.preferred_coverage))):
+                if cfg.refit and self.constraints is None:
+                    grasp = self._refit(scene, grasp)
                 best[k] = grasp
             sampler.update(k, min(grasp.contact_score, cfg.score_truncation),
                            not grasp.collision_free)
