@@ -60,7 +60,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--objects", default="", help="comma-separated names (default: all)")
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--tag", default="fit", help="output file stem")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="combine the rows of earlier runs on disjoint objects")
     args = ap.parse_args(argv)
+    if args.merge:
+        parts = [json.loads(p.read_text()) for p in args.merge]
+        meta = dict(parts[0]["meta"])
+        meta["parts"] = [p["meta"] for p in parts]
+        meta["load_before"] = parts[0]["meta"]["load_before"]
+        meta["load_after"] = parts[-1]["meta"]["load_after"]
+        _write(args.out, args.tag, [r for p in parts for r in p["rows"]], meta)
+        return 0
     spec = json.loads((args.shared / "objects" / "objects.json").read_text())
     objects = [o for o in spec["objects"]
                if not args.objects or o["name"] in args.objects.split(",")]
@@ -74,12 +84,15 @@ def main(argv: list[str] | None = None) -> int:
         obj = load_object(args.shared / "objects" / o["file"], scale=o["scale"])
         planner = Planner(gripper, PlanConfig(samples=args.samples, seed=0))
         scene = planner.prepare(obj)
-        times, result = [], None
+        times, cpu, result = [], [], None
         for _ in range(args.repeats):
+            c0 = time.process_time()
             result = planner.plan(scene)
+            cpu.append(time.process_time() - c0)
             times.append(result.timing["plan_s"])
         assert result is not None
         row: dict[str, object] = {"object": o["name"], "plan_s": statistics.median(times),
+                                  "plan_cpu_s": statistics.median(cpu),
                                   **_summary(result.grasps)}
         if args.oracle:
             orc = Planner(gripper, PlanConfig(samples=args.oracle, seed=0)).plan(scene)
@@ -88,38 +101,51 @@ def main(argv: list[str] | None = None) -> int:
             row["oracle_plan_s"] = orc.timing["plan_s"]
         rows.append(row)
         print(json.dumps(row), flush=True)
+        _write(args.out, args.tag, rows, _meta(args, load_before))  # so far
+    return 0
+
+
+def _meta(args: argparse.Namespace, load_before: tuple[float, ...]) -> dict[str, object]:
     load_after = os.getloadavg()
+    return {"python": sys.version.split()[0], "machine": platform.machine(),
+            "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
+            "samples": args.samples, "oracle": args.oracle, "repeats": args.repeats,
+            "load_before": [round(x, 2) for x in load_before],
+            "load_after": [round(x, 2) for x in load_after]}
+
+
+def _write(out: Path, tag: str, rows: list[dict[str, object]], meta: dict[str, object]) -> None:
+    """Summarise ``rows`` and write ``<tag>.json`` and ``<tag>.md`` into ``out``."""
     top = [float(r["top1_worst_coverage"]) for r in rows]  # type: ignore[arg-type]
     summary: dict[str, object] = {
         "median_top1_worst_coverage": statistics.median(top),
         "median_best_worst_coverage": statistics.median(
             float(r["best_worst_coverage"]) for r in rows),  # type: ignore[arg-type]
         "median_plan_s": statistics.median(float(r["plan_s"]) for r in rows),  # type: ignore
+        "median_plan_cpu_s": statistics.median(
+            float(r["plan_cpu_s"]) for r in rows),  # type: ignore[arg-type]
         "objects": len(rows),
     }
-    if args.oracle:
+    if meta["oracle"]:
         need = [r for r in rows if float(r["oracle_best_worst_coverage"]) >= 0.2]  # type: ignore
         summary["objects_oracle_ge_0_2"] = len(need)
         summary["of_those_top1_ge_0_15"] = sum(
             float(r["top1_worst_coverage"]) >= 0.15 for r in need)  # type: ignore[arg-type]
-    meta = {"python": sys.version.split()[0], "machine": platform.machine(),
-            "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
-            "samples": args.samples, "oracle": args.oracle, "repeats": args.repeats,
-            "load_before": [round(x, 2) for x in load_before],
-            "load_after": [round(x, 2) for x in load_after]}
-    args.out.mkdir(parents=True, exist_ok=True)
     from isfgrasp.io import atomic_write_text
 
-    atomic_write_text(args.out / f"{args.tag}.json",
+    atomic_write_text(out / f"{tag}.json",
                       json.dumps({"meta": meta, "summary": summary, "rows": rows}, indent=1)
                       + "\n")
+    par = " (runs on disjoint objects in parallel)" if "parts" in meta else ""
     lines = [
         "# Contact fit of the best grasp, shared objects, gripper groove-y10",
         "",
         f"{meta['date']}, Python {meta['python']}, {meta['machine']}, {meta['cpus']} cpus "
         f"(one used); load average (1/5/15 min) {meta['load_before']} before, "
-        f"{meta['load_after']} after. {args.samples} samples, seed 0, plan time = median of "
-        f"{args.repeats} runs; oracle: the same planner with {args.oracle} samples.",
+        f"{meta['load_after']} after{par}. "
+        f"{meta['samples']} samples, seed 0, plan time = median of "
+        f"{meta['repeats']} runs (wall; CPU time in the JSON); oracle: the same planner with "
+        f"{meta['oracle']} samples.",
         "",
         "Worst-finger coverage: the least, over the fingers, fraction of the patch within "
         "1.5 mm of the surface at the reported grasp. top-1: the first grasp of the file; "
@@ -143,9 +169,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {f(r.get('oracle_plan_s'), '%.1f')} |")
     lines += ["", "Summary: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                         for k, v in summary.items()), ""]
-    atomic_write_text(args.out / f"{args.tag}.md", "\n".join(lines))
+    atomic_write_text(out / f"{tag}.md", "\n".join(lines))
     print("\n".join(lines[-2:]))
-    return 0
 
 
 if __name__ == "__main__":

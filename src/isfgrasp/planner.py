@@ -139,8 +139,8 @@ class PlanConfig:
     contact_distance: float = 0.001
     rank_by: str = "fit"
     score_truncation: float = 0.0015
-    axis_starts: float = 0.5
-    local_starts: float = 0.5
+    axis_starts: float = 0.0
+    local_starts: float = 0.0
     refit: bool = False
 
     def validate(self) -> None:
