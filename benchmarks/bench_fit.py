@@ -63,15 +63,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
                     help="combine the rows of earlier runs on disjoint objects")
     args = ap.parse_args(argv)
+    spec = json.loads((args.shared / "objects" / "objects.json").read_text())
     if args.merge:
         parts = [json.loads(p.read_text()) for p in args.merge]
         meta = dict(parts[0]["meta"])
         meta["parts"] = [p["meta"] for p in parts]
         meta["load_before"] = parts[0]["meta"]["load_before"]
         meta["load_after"] = parts[-1]["meta"]["load_after"]
-        _write(args.out, args.tag, [r for p in parts for r in p["rows"]], meta)
+        meta["oracle"] = max(int(p["meta"]["oracle"]) for p in parts)
+        by_object: dict[str, dict[str, object]] = {}
+        for part in parts:  # later parts add to (and for the same seed repeat) earlier rows
+            for r in part["rows"]:
+                by_object.setdefault(str(r["object"]), {}).update(r)
+        order = [o["name"] for o in spec["objects"]]
+        rows = sorted(by_object.values(), key=lambda r: order.index(str(r["object"])))
+        _write(args.out, args.tag, rows, meta)
         return 0
-    spec = json.loads((args.shared / "objects" / "objects.json").read_text())
     objects = [o for o in spec["objects"]
                if not args.objects or o["name"] in args.objects.split(",")]
     gripper = load_gripper(args.shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
@@ -127,7 +134,9 @@ def _write(out: Path, tag: str, rows: list[dict[str, object]], meta: dict[str, o
         "objects": len(rows),
     }
     if meta["oracle"]:
-        need = [r for r in rows if float(r["oracle_best_worst_coverage"]) >= 0.2]  # type: ignore
+        ran = [r for r in rows if r.get("oracle_best_worst_coverage") is not None]
+        need = [r for r in ran if float(r["oracle_best_worst_coverage"]) >= 0.2]  # type: ignore
+        summary["objects_with_oracle"] = len(ran)
         summary["objects_oracle_ge_0_2"] = len(need)
         summary["of_those_top1_ge_0_15"] = sum(
             float(r["top1_worst_coverage"]) >= 0.15 for r in need)  # type: ignore[arg-type]
