@@ -136,8 +136,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--density", type=float, default=d.density,
                        help=f"part density, kg/m^3 (default {d.density:g})")
         p.add_argument("--rank-by", choices=["hold", "fit"], default=d.rank_by,
-                       help="order: least holding force first, or least fit error first "
-                            f"(the paper's) (default {d.rank_by})")
+                       help="order: least holding force first, or least contact score "
+                            f"first (default {d.rank_by})")
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
