@@ -125,9 +125,7 @@ def cmd_report(args: argparse.Namespace) -> None:
     best = {(r["gripper"], r["part"]): r["best_worst_coverage"] for r in oracle["rows"]
             if "best_worst_coverage" in r}
     two = [r for r in base["rows"] if r.get("fingers") == 2]
-    three = [r for r in base["rows"] if r["gripper"] in genset.GRIPPERS
-             and len(genset.GRIPPERS[r["gripper"]][0].__dataclass_fields__) > 0
-             and r.get("fingers", 3) == 3]
+    three = [r for r in base["rows"] if r.get("fingers", 3) == 3]
     lines = ["# Generalisation set (isfgrasp.genset)", "",
              f"Parts and grippers regenerated from seed {base['seed']}; planner defaults, "
              f"{args.samples} samples; oracle: the same planner with {args.oracle_samples} "
@@ -170,9 +168,13 @@ def cmd_report(args: argparse.Namespace) -> None:
                      f"{r['executable']} | {r['executable_preferred']} | "
                      f"{r['top1_worst_coverage']:.3f} | {r['plan_s']:.2f} |")
     share3 = good3 / len(fit_rows) if fit_rows else float("nan")
+    mesh_rows = [r for r in fit_rows if r["kind"] != "scan"]
+    good3m = sum(r["executable_preferred"] > 0 for r in mesh_rows)
+    share3m = good3m / len(mesh_rows) if mesh_rows else float("nan")
     lines += ["", f"Parts that fit and get such a grasp: {good3} / {len(fit_rows)} "
               f"({share3:.0%}); target >= 80 %: {'reached' if share3 >= 0.8 else 'NOT reached'}.",
-              ""]
+              f"Meshes only (a single-view scan shows no surface where the far finger "
+              f"lands): {good3m} / {len(mesh_rows)} ({share3m:.0%}).", ""]
     plan = [r["plan_s"] for r in base["rows"] if "plan_s" in r]
     if plan:
         lines += [f"Median {args.samples}-sample plan time over all pairs: "
@@ -182,6 +184,7 @@ def cmd_report(args: argparse.Namespace) -> None:
         "samples": args.samples, "oracle_samples": args.oracle_samples,
         "two_finger_share_within_80pct_of_oracle": share2, "two_finger_pairs_judged": judged,
         "three_finger_share_preferred": share3, "three_finger_parts_fitting": len(fit_rows),
+        "three_finger_share_preferred_meshes": share3m,
         "load": {"run": base["load_at_end"], "oracle": oracle.get("load_at_end")},
         "rows": base["rows"], "oracle_rows": oracle["rows"]}, indent=1) + "\n")
     print("\n".join(lines))

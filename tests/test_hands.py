@@ -163,3 +163,26 @@ def test_convention_variants_match_the_plain_package(tmp_path: Path, name: str) 
         posed_v = variant.posed_meshes(np.eye(4), q)
         for link, mesh in plain.posed_meshes(np.eye(4), q).items():
             np.testing.assert_allclose(posed_v[link].bounds, mesh.bounds, atol=1e-8)
+
+
+def test_genset_parts_regenerate_from_the_seed() -> None:
+    a, b = genset.parts(0), genset.parts(0)
+    assert [p.name for p in a] == [p.name for p in b]
+    kinds = {p.kind for p in a}
+    assert {"box", "cylinder", "sphere", "capsule", "revolved", "extruded", "blend",
+            "scan"} <= kinds
+    for p, q in zip(a, b, strict=True):
+        if p.mesh is None:
+            assert p.points is not None and q.points is not None and len(p.points) > 1000
+            np.testing.assert_array_equal(p.points, q.points)
+            continue
+        assert q.mesh is not None
+        np.testing.assert_array_equal(p.mesh.vertices, q.mesh.vertices)
+        assert p.mesh.is_watertight and p.mesh.volume > 0
+        v = np.asarray(p.mesh.vertices)
+        if p.kind == "sphere":  # the diameter
+            r = np.linalg.norm(v - v.mean(axis=0), axis=1).max()
+            assert p.thinnest == pytest.approx(2 * r, rel=3e-3)  # facets
+        if p.kind == "box":  # the shortest of the three edges at a corner
+            edges = np.sort(np.linalg.norm(v[1:] - v[0], axis=1))[:3]
+            assert p.thinnest == pytest.approx(edges.min(), rel=1e-9)

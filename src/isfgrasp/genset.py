@@ -218,9 +218,14 @@ class GenPart:
 
 
 def thinnest_side(points: Array, directions: int = 600) -> float:
-    """Least width of ``points`` over ``directions`` spread directions, metres."""
+    """Least width of ``points``, metres: over the face normals of their convex hull and
+    ``directions`` spread directions."""
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(points, dtype=np.float64)
     u = random_rotations(np.random.default_rng(0), directions)[:, :, 0]
-    proj = np.asarray(points) @ u.T
+    u = np.vstack([u, ConvexHull(pts).equations[:, :3]])
+    proj = pts @ u.T
     return float((proj.max(axis=0) - proj.min(axis=0)).min())
 
 
