@@ -166,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim-parts", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--from-json", type=Path, help="only re-render batch.md from this json")
+    ap.add_argument("--finish", type=Path, help="take the runs of this batch.partial.json "
+                    "(an interrupted run) and measure only resume and scheduler overheads")
     args = ap.parse_args(argv)
     if args.from_json:
         doc = json.loads(args.from_json.read_text())
@@ -177,33 +179,56 @@ def main(argv: list[str] | None = None) -> int:
     settings = BatchSettings(samples=args.samples, seed=0)
     tmp = Path(tempfile.mkdtemp(prefix="bench-batch-"))
     parts = scaled_parts(args.shared, tmp)[:args.parts]
-    runs = []
+    runs: list[dict] = []
+    if args.finish:
+        raw = json.loads(args.finish.read_text())
+        runs, sim = raw["runs"], raw.get("simulate_run")
+        resume = raw.get("resume") or resume_overhead(parts[0], tmp, settings)
+        print(json.dumps(resume))
+        sched = scheduler_overhead()
+        print(json.dumps(sched))
+        return _write(args.out, parts, settings, runs, sim, resume, sched, interrupted=True)
+    partial = args.out / "batch.partial.json"
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    def keep(**raw: object) -> None:  # what is measured so far survives an interrupted run
+        partial.write_text(json.dumps({"runs": runs, **raw}, indent=1) + "\n")
+
     # warm-up: numba caches and the grippers' link grids on disk (not timed)
     run_batch(parts[:1], GRIPPERS, tmp / "warm.sqlite", BatchSettings(samples=2), workers=1)
     for r in range(args.rounds):
         for w in (1, 2):
             res = timed_run(parts, w, settings, tmp / f"run{r}-{w}.sqlite")
             runs.append(res)
+            keep()
             print(json.dumps(res))
     sim = None
     if args.sim_parts:
         sim_settings = BatchSettings(samples=args.samples, seed=0, simulate=True, sim_top=1)
         sim = timed_run(parts[:args.sim_parts], 2, sim_settings, tmp / "sim.sqlite")
+        keep(simulate_run=sim)
         print(json.dumps(sim))
     resume = resume_overhead(parts[0], tmp, settings)
+    keep(simulate_run=sim, resume=resume)
     print(json.dumps(resume))
     sched = scheduler_overhead()
     print(json.dumps(sched))
 
+    partial.unlink(missing_ok=True)
+    return _write(args.out, parts, settings, runs, sim, resume, sched)
+
+
+def _write(out: Path, parts: list[Path], settings: BatchSettings, runs: list[dict],
+           sim: dict | None, resume: dict, sched: dict, interrupted: bool = False) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "platform": platform.platform()},
            "parts": len(parts), "grippers": GRIPPERS, "settings": settings.as_dict(),
            "nice": os.nice(0), "runs": runs, "simulate_run": sim, "resume": resume,
-           "scheduler": sched}
+           "scheduler": sched, "finished_from_partial": interrupted}
     doc["summary"] = summarize(doc)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
-    (args.out / "batch.md").write_text(markdown(doc) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "batch.md").write_text(markdown(doc) + "\n")
     print(markdown(doc))
     return 0
 
@@ -282,7 +307,9 @@ def markdown(doc: dict) -> str:
            f"{doc['simulate_run']['pairs']} pairs, 2 workers) simulate "
            f"{doc['simulate_run']['per_pair_s']['simulate']:.1f} s wall, "
            f"{s['simulate_cpu_per_pair_s']:.1f} s CPU per pair in all"
-           if s["simulate_cpu_per_pair_s"] is not None else "") + ".",
+           if s["simulate_cpu_per_pair_s"] is not None else
+           "; the simulation run was not measured (run interrupted, finished with --finish)"
+           if doc.get("finished_from_partial") else "") + ".",
         f"- Store writes: at most {100 * s['max_store_write_share']:.2f} % of a run "
         f"(target <= 5 %); {1e3 * r['write_per_pair_s']:.2f} ms per pair with "
         f"{r['grasps_stored'] // r['finished_pairs']} grasps.",
