@@ -393,6 +393,8 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
             "hold_force_n": _number(e, "hold_force_n", source, where),
             "width_mm": None if _number(e, "width", source, where) is None
             else 1e3 * float(e["width"]),
+            "aperture_mm": None if _number(e, "aperture", source, where) is None
+            else 1e3 * float(e["aperture"]),
             "coverage": coverage,
             "executable": e.get("executable") if isinstance(e.get("executable"), bool) else None,
             "collision_free": e.get("collision_free")

@@ -360,7 +360,8 @@
     rows.push(["coverage", cov.length ? cov.join("<br>") : "-"]);
     rows.push(["hold force", d.hold_force_n === null ? '<span class="bad">no grip force holds it</span>'
       : fmt(d.hold_force_n, 3, " N per finger")]);
-    rows.push(["width", fmt(d.width_mm, 1, " mm")]);
+    if (d.width_mm !== null || d.aperture_mm === null) rows.push(["width", fmt(d.width_mm, 1, " mm")]);
+    else rows.push(["aperture", fmt(d.aperture_mm, 1, " mm")]);
     rows.push(["executable", yesNo(d.executable)]);
     rows.push(["collision-free", yesNo(d.collision_free)]);
     if (g.pregrasp) rows.push(["pre-grasp", state.ghost ? "shown in green" : "hidden (g)"]);
