@@ -109,3 +109,17 @@ def test_read_grasps_rejects_other_formats(tmp_path: Path) -> None:
 
     with pytest.raises(GraspFileError, match="format"):
         read_grasps(p)
+
+
+def test_files_are_written_with_the_mode_open_would_give(tmp_path: Path) -> None:
+    import os
+
+    from isfgrasp.io import atomic_write_text
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    p = atomic_write_text(tmp_path / "a.json", "{}")
+    assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+    p.chmod(0o600)
+    atomic_write_text(p, "{}")  # replacing a file keeps its mode
+    assert p.stat().st_mode & 0o777 == 0o600
