@@ -203,6 +203,7 @@ class CellPlan:
     approach: Array | None
     config: CellConfig
     timing: dict[str, float]
+    camera_poses: list[Array | None] = field(default_factory=list)
 
     @property
     def grasps(self) -> list[Grasp]:
@@ -227,6 +228,8 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "table": None if plan.table is None else [float(x) for x in plan.table],
         "table_found": isinstance(cfg.table, str) and cfg.table == "auto",
         "viewpoints": [[float(x) for x in e] for e in plan.viewpoints],
+        "camera_poses": [None if P is None else [[float(x) for x in row] for row in P]
+                         for P in plan.camera_poses],
         "approach": None if plan.approach is None else [float(x) for x in plan.approach],
         "approach_cone_deg": cfg.approach_cone_deg,
         "pregrasp_distance_m": cfg.pregrasp_distance,
@@ -693,7 +696,9 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
               "observe_cpu_s": c_obs - c0, "preprocess_cpu_s": c_prep - c0,
               "plan_cpu_s": time.process_time() - c_prep}
     result = replace(result, grasps=_rank(result, cfg), timing=timing)
-    return CellPlan(result, obs.table, obs.segments, obs.viewpoints, approach, cfg, timing)
+    poses = [None if v.camera2world is None else np.asarray(v.camera2world) for v in views]
+    return CellPlan(result, obs.table, obs.segments, obs.viewpoints, approach, cfg, timing,
+                    poses)
 
 
 def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
