@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ObjectFormatError
+from .validate import MAX_POINTS
 
 Array = NDArray[np.float64]
 Cloud = tuple[Array, Array | None]
@@ -25,6 +26,7 @@ Cloud = tuple[Array, Array | None]
 _PCD_TYPES = {("F", 4), ("F", 8), ("I", 1), ("I", 2), ("I", 4), ("I", 8),
               ("U", 1), ("U", 2), ("U", 4), ("U", 8)}
 _PCD_NORMALS = ("normal_x", "normal_y", "normal_z")
+_PCD_MAX_COUNT = 4096  # elements per field (histogram descriptors have a few hundred)
 
 
 def read_pcd(path: Path) -> Cloud:
@@ -71,6 +73,12 @@ def read_pcd(path: Path) -> Cloud:
         raise ObjectFormatError(f"POINTS, WIDTH, HEIGHT, SIZE or COUNT is not an integer "
                                 f"({exc}).", path=path, field="POINTS",
                                 fix="write integer counts in the header.") from exc
+    if n < 0 or n > MAX_POINTS or any(not 1 <= c <= _PCD_MAX_COUNT for c in count_list):
+        raise ObjectFormatError(
+            f"the header claims {n} points with COUNT {' '.join(counts)}; the limits are "
+            f"{MAX_POINTS} points (docs/limits.md) and COUNT 1-{_PCD_MAX_COUNT} per field.",
+            path=path, field="POINTS" if not 0 <= n <= MAX_POINTS else "COUNT",
+            fix="write the true counts in the header (COUNT 1 for x y z).")
     for name, t, s in zip(names, types, size_list, strict=True):
         if (t.upper(), s) not in _PCD_TYPES:
             raise ObjectFormatError(f"field {name!r} has TYPE {t} SIZE {s}, which PCD does "
@@ -152,10 +160,46 @@ def read_xyz(path: Path) -> Cloud:
 
 
 def read_npy(path: Path) -> Cloud:
-    """Read an ``(n, 3)`` (points) or ``(n, 6)`` (points and normals) ``.npy`` array."""
+    """Read an ``(n, 3)`` (points) or ``(n, 6)`` (points and normals) ``.npy`` array.
+
+    The header is checked first (a numeric 2-D array of at most ``MAX_POINTS`` rows that
+    the file's size can hold), so a header that lies allocates nothing.
+    """
+    fix = "save it with numpy.save(path, array) with a numeric (n, 3) or (n, 6) array."
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+            if magic[:2] == b"PK":
+                raise ObjectFormatError("this is an .npz archive, not an .npy array.",
+                                        path=path, fix="save one array with numpy.save, or "
+                                        "extract it: numpy.load(path)['name'].")
+            if magic != b"\x93NUMPY":
+                raise ObjectFormatError("not an .npy file (no NUMPY magic).", path=path,
+                                        fix=fix)
+            fh.seek(0)
+            version = np.lib.format.read_magic(fh)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(fh)
+            body = path.stat().st_size - fh.tell()
+    except ObjectFormatError:
+        raise
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
+        raise ObjectFormatError(f"not a readable .npy header ({exc}).", path=path,
+                                fix=fix) from None
+    if (not np.issubdtype(dtype, np.number) or np.issubdtype(dtype, np.complexfloating)
+            or len(shape) != 2 or shape[1] not in (3, 6)):
+        raise ObjectFormatError(f"the array has dtype {dtype} and shape {shape}.",
+                                path=path, field="array",
+                                fix="save a numeric (n, 3) or (n, 6) array.")
+    if shape[0] > MAX_POINTS or shape[0] * shape[1] * dtype.itemsize > body:
+        raise ObjectFormatError(f"the header claims a {shape} array; the file holds "
+                                f"{body} bytes of data (limit {MAX_POINTS} points, "
+                                "docs/limits.md).", path=path, field="array",
+                                fix="the file is truncated or too large; save it again.")
     try:
         table = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError) as exc:
         raise ObjectFormatError(f"not a readable .npy array ({exc}).", path=path,
                                 fix="save it with numpy.save(path, array) with a numeric "
                                     "(n, 3) or (n, 6) array.") from exc

@@ -37,7 +37,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
 from isfgrasp._kinematics import JOINT_FIXED, JOINT_PRISMATIC, JOINT_REVOLUTE, KinematicTable
+from isfgrasp._mesh_headers import check_mesh_header
 from isfgrasp.errors import GripperFormatError
+from isfgrasp.validate import MAX_GRIPPER_EXTENT_M, MAX_URDF_NUMBER, input_file, is_file
 
 logger = logging.getLogger(__name__)
 
@@ -124,6 +126,10 @@ def _floats(text: str | None, n: tuple[int, ...], default: tuple[float, ...] | N
     if not all(math.isfinite(v) for v in values):
         raise GripperFormatError(f"non-finite number in {text!r}.", path=path, field=field,
                                  fix="replace NaN/inf by a finite value.")
+    if any(abs(v) > MAX_URDF_NUMBER for v in values):
+        raise GripperFormatError(f"{text!r} holds a number beyond +-{MAX_URDF_NUMBER:g}, which "
+                                 "no gripper needs (docs/limits.md).", path=path, field=field,
+                                 fix="give the value in metres / radians.")
     return values
 
 
@@ -132,6 +138,11 @@ def _origin(elem: ET.Element | None, path: Path, field: str) -> Array:
     if elem is None:
         return T
     T[:3, 3] = _floats(elem.get("xyz"), (3,), (0.0, 0.0, 0.0), path, f"{field} <origin xyz>")
+    if np.abs(T[:3, 3]).max() > MAX_GRIPPER_EXTENT_M:
+        raise GripperFormatError(f"origin xyz {elem.get('xyz')!r} lies over "
+                                 f"{MAX_GRIPPER_EXTENT_M:g} m away, more than any gripper "
+                                 "spans (docs/limits.md).", path=path,
+                                 field=f"{field} <origin xyz>", fix="give the offset in metres.")
     rpy = _floats(elem.get("rpy"), (3,), (0.0, 0.0, 0.0), path, f"{field} <origin rpy>")
     T[:3, :3] = rpy_matrix(np.array(rpy))
     return T
@@ -226,6 +237,9 @@ def parse_urdf(path: Path) -> UrdfModel:
     """Read links and joints of the URDF at ``path`` (no mesh is loaded here)."""
     try:
         root = ET.parse(path).getroot()
+    except (LookupError, RecursionError, ValueError) as exc:  # unknown encoding, nesting
+        raise GripperFormatError(f"cannot parse the XML ({type(exc).__name__}: {exc}).",
+                                 path=path, fix="save the URDF as plain UTF-8 XML.") from None
     except OSError as exc:
         raise GripperFormatError(f"cannot read the URDF ({exc.strerror or exc}).", path=path,
                                  fix="check the 'urdf' path (relative to the .gripper.toml)."
@@ -378,9 +392,11 @@ def resolve_mesh_path(filename: str, urdf_path: Path) -> list[Path]:
 def load_mesh_file(path: Path, *, source: Path | None, field: str) -> trimesh.Trimesh:
     """Load a triangle mesh; errors name ``source`` (the file that refers to it)."""
     fix = "check the path (relative to the file that names it) and the file's format."
-    if not path.is_file():
+    if not is_file(path):
         raise GripperFormatError(f"mesh file not found: {path}.", path=source, field=field,
                                  fix=fix)
+    input_file(path, error=GripperFormatError, fix=fix)
+    check_mesh_header(path, error=GripperFormatError)
     try:
         mesh = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # trimesh raises many types on bad files
@@ -391,6 +407,22 @@ def load_mesh_file(path: Path, *, source: Path | None, field: str) -> trimesh.Tr
         raise GripperFormatError(f"mesh {path} has no triangles.", path=source, field=field,
                                  fix="export the surface as a triangle mesh (STL/OBJ/PLY).")
     return mesh
+
+
+def check_link_extent(mesh: trimesh.Trimesh, path: Path | None, field: str) -> None:
+    """Refuse link or patch geometry that is not finite or spans more than
+    :data:`~isfgrasp.validate.MAX_GRIPPER_EXTENT_M` (its grids would not fit in memory)."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.all(np.isfinite(v)):
+        raise GripperFormatError("the geometry has non-finite vertices.", path=path,
+                                 field=field, fix="repair the mesh.")
+    size = float(np.ptp(v, axis=0).max()) if len(v) else 0.0
+    if size > MAX_GRIPPER_EXTENT_M or (len(v) and np.abs(v).max() > MAX_GRIPPER_EXTENT_M):
+        raise GripperFormatError(
+            f"the geometry spans {size:.3g} m and reaches {np.abs(v).max():.3g} m from its "
+            f"link's origin; the limit is {MAX_GRIPPER_EXTENT_M:g} m (docs/limits.md).",
+            path=path, field=field,
+            fix="check the mesh's units and its scale (URDF lengths are metres).")
 
 
 def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
@@ -406,7 +438,7 @@ def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
     else:
         assert spec.filename is not None  # set by _geometry for meshes
         candidates = resolve_mesh_path(spec.filename, urdf_path)
-        found = next((c for c in candidates if c.is_file()), None)
+        found = next((c for c in candidates if is_file(c)), None)
         if found is None:
             tried = ", ".join(str(c) for c in candidates)
             raise GripperFormatError(f"mesh file {spec.filename!r} not found (tried {tried}).",
@@ -417,6 +449,7 @@ def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
         mesh = cache[found].copy()
         mesh.apply_transform(np.diag([*spec.values, 1.0]))
     mesh.apply_transform(spec.origin)
+    check_link_extent(mesh, urdf_path, spec.field)
     if mesh.is_watertight and mesh.is_winding_consistent and mesh.volume < 0:
         mesh.invert()
     return mesh

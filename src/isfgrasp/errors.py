@@ -15,7 +15,17 @@ __all__ = [
     "ObjectFormatError",
     "GraspFileError",
     "MissingExtraError",
+    "one_line",
 ]
+
+
+def one_line(text: object) -> str:
+    """``text`` with newlines and other control characters escaped, so that every error
+    message is one line (a file name may hold a newline)."""
+    s = str(text)
+    if s.isprintable():
+        return s
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
 
 
 class IsfgraspError(Exception):
@@ -45,10 +55,13 @@ class InputError(IsfgraspError, ValueError):
         field: str | None = None,
         fix: str | None = None,
     ) -> None:
-        self.path = None if path is None else str(path)
-        self.field = field
-        self.fix = fix
-        self.message = message
+        self.path = None if path is None else one_line(path)
+        self.field = None if field is None else one_line(field)
+        self.fix = None if fix is None else one_line(fix)
+        self.message = one_line(message)
+        message = self.message
+        field = self.field
+        fix = self.fix
         where = ": ".join(p for p in (self.path, field) if p)
         text = f"{where}: {message}" if where else message
         if fix:

@@ -107,25 +107,9 @@ class FitConfig:
 
     def validate(self) -> None:
         """Raise :class:`InputError` for out-of-range settings."""
-        checks = [
-            ("alpha", self.alpha >= 0),
-            ("delta_e", self.delta_e >= 0),
-            ("levels", self.levels >= 1),
-            ("max_iterations", self.max_iterations >= 1),
-            ("tolerance", self.tolerance >= 0),
-            ("outlier_distance", self.outlier_distance > 0),
-            ("normal_cos", -1.0 <= self.normal_cos <= 1.0),
-            ("penetration_weight", self.penetration_weight > 0),
-            ("ipfo_max_iterations", self.ipfo_max_iterations >= 1),
-            ("min_pairs", self.min_pairs >= 1),
-        ]
-        for name, ok in checks:
-            value = getattr(self, name)
-            if not ok or not np.isfinite(value):
-                raise InputError(
-                    f"{name} = {value!r} is out of range.", field=f"FitConfig.{name}",
-                    fix="see the FitConfig docstring for the valid range",
-                )
+        from .settings import FIT_FIELDS, check_fields
+
+        check_fields(self, FIT_FIELDS, "FitConfig")
 
 
 @dataclass(frozen=True, eq=False)

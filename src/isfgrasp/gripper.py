@@ -57,6 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 from isfgrasp import _urdf
 from isfgrasp._kinematics import KinematicTable, chain_pose
 from isfgrasp.errors import GripperFormatError, InputError
+from isfgrasp.validate import MAX_PATCH_SAMPLES, MAX_TOML_BYTES, input_file, is_file
 
 __all__ = ["Finger", "Gripper", "load_gripper", "gripper_from_urdf", "sample_patch"]
 
@@ -250,9 +251,14 @@ def load_gripper(path: str | Path, *, patch_spacing: float = 0.001) -> Gripper:
     GripperFormatError
         Naming the file, the key and the fix, for any problem in the description.
     """
-    path = Path(path)
+    path = input_file(path, error=GripperFormatError, fix="pass the path of a *.gripper.toml.",
+                      max_bytes=MAX_TOML_BYTES)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise GripperFormatError("the TOML is nested too deeply to be a gripper file.",
+                                 path=path, fix="write the flat layout of gripper-format.md."
+                                 ) from None
     except OSError as exc:
         raise GripperFormatError(f"cannot read the gripper file ({exc.strerror or exc}).",
                                  path=path, fix="pass the path of a *.gripper.toml.") from None
@@ -328,9 +334,11 @@ def _build(urdf_path: Path, fingers: Any, *, name: str | None, base_link: str | 
             and patch_spacing > 0):
         raise InputError(f"patch_spacing must be a positive number of metres, got "
                          f"{patch_spacing!r}.", field="patch_spacing", fix="e.g. 0.001.")
-    if source is not None and not urdf_path.is_file():
+    if not is_file(urdf_path):
         raise GripperFormatError(f"URDF file not found: {urdf_path}.", path=source, field="urdf",
                                  fix="give the URDF's path relative to this file.")
+    input_file(urdf_path, error=GripperFormatError, max_bytes=MAX_TOML_BYTES,
+               fix="give the URDF's path relative to this file.")
     model = _urdf.parse_urdf(urdf_path)
     if base_link is None:
         roots = model.roots()
@@ -431,9 +439,15 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
     else:
         patch = _select_faces(entry["contact_faces"], link_meshes.get(link),
                               source=source, field=f"{field}.contact_faces")
+    _urdf.check_link_extent(patch, source, field)
     if not patch.area > 0:
         raise GripperFormatError("the contact patch has no triangle with positive area.",
                                  path=source, field=field, fix="give a non-degenerate patch.")
+    if patch.area / spacing**2 > MAX_PATCH_SAMPLES:
+        raise GripperFormatError(
+            f"the contact patch is {patch.area:.3g} m^2, which at {spacing:g} m spacing needs "
+            f"over {MAX_PATCH_SAMPLES} samples (docs/limits.md).", path=source, field=field,
+            fix="check the patch's units (metres) or pass a larger patch_spacing.")
     patch = _orient_patch(patch, parts.get(link, []), where=f"{source or model.path}: {field}")
     points, normals = sample_patch(patch, spacing)
     points.flags.writeable = normals.flags.writeable = False
@@ -491,7 +505,10 @@ def _initial(table: KinematicTable, initial: Any, source: Path | None) -> Array:
                                          path=source, field=field, fix="e.g. 0.01.")
             q[names.index(joint)] = value
     else:
-        arr = np.asarray(initial, dtype=np.float64)
+        ok = (isinstance(initial, Sequence | np.ndarray) and len(initial) == len(q)
+              and all(isinstance(v, int | float | np.number) and not isinstance(v, bool)
+                      for v in initial))
+        arr = np.asarray(initial, dtype=np.float64) if ok else np.zeros(0)
         if arr.shape != q.shape or not np.all(np.isfinite(arr)):
             raise GripperFormatError(f"expected {len(q)} finite values, got {initial!r}.",
                                      path=source, field="initial", fix=f"order: {names}.")

@@ -36,6 +36,7 @@ wedge steeper than the friction cone is squeezed out.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
 __all__ = ["Contacts", "gravity_directions", "required_grip_force", "required_grip_forces",
            "finger_contacts", "mass_properties"]
 
+logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 GRAVITY = 9.81
 KAPPA = 2.0  # a finger's contacts carry at most this many times the grip force in total
@@ -251,13 +253,19 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
 
 
 def mass_properties(mesh: trimesh.Trimesh | None, density: float,
-                    mass: float | None = None) -> tuple[float, Array, Array]:
+                    mass: float | None = None, *, where: object = None,
+                    quiet: bool = False) -> tuple[float, Array, Array]:
     """``(mass kg, com (3,), inertia (3, 3) about the com)`` of a solid mesh.
 
-    A mesh that is not watertight is replaced by its convex hull; no mesh gives a 1 g
-    point-like body. ``mass`` overrides the density.
+    A mesh that is not watertight is weighed as its convex hull, and a mesh without volume
+    (flat, degenerate) or no mesh as a 1 g point-like body; both log a warning (naming
+    ``where``, e.g. the file) unless ``mass`` is given or ``quiet`` (gripper links, whose
+    mass the simulation's servos make immaterial). ``mass`` overrides the density.
     """
+    name = "the object" if where is None else str(where)
     if mesh is None or len(mesh.faces) == 0:
+        if mass is None and not quiet:
+            logger.warning("%s: no mesh to weigh; assuming a mass of 1 g (pass --mass)", name)
         m = 1e-3 if mass is None else mass
         return m, np.zeros(3), np.eye(3) * 1e-9
     solid = mesh
@@ -265,11 +273,25 @@ def mass_properties(mesh: trimesh.Trimesh | None, density: float,
         solid = solid.copy()
         solid.invert()
     if not (solid.is_watertight and solid.volume > 0):
-        solid = mesh.convex_hull
+        try:
+            hull = mesh.convex_hull
+            ok = bool(hull.volume > 0)
+        except Exception:  # qhull refuses flat or degenerate point sets  # noqa: BLE001
+            ok = False
+        if ok:
+            solid = hull
+            if mass is None and not quiet:
+                logger.warning("%s: the mesh is not closed, so it is weighed as its convex "
+                               "hull (%.3g cm^3, %.3g g at %g kg/m^3); pass --mass if that is "
+                               "wrong", name, hull.volume * 1e6, hull.volume * density * 1e3,
+                               density)
+        else:
+            if mass is None and not quiet:
+                logger.warning("%s: the mesh encloses no volume (flat or degenerate); "
+                               "assuming a mass of 1 g (pass --mass)", name)
+            m = 1e-3 if mass is None else mass
+            return m, np.asarray(mesh.centroid, dtype=np.float64), np.eye(3) * 1e-9
     volume = float(solid.volume)
-    if not volume > 0:
-        m = 1e-3 if mass is None else mass
-        return m, np.asarray(mesh.centroid, dtype=np.float64), np.eye(3) * 1e-9
     m = density * volume if mass is None else float(mass)
     com = np.asarray(solid.center_mass, dtype=np.float64)
     inertia = np.asarray(solid.moment_inertia, dtype=np.float64) * (m / volume)  # unit density

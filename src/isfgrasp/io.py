@@ -16,15 +16,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import GraspFileError
 from .frames import quaternion_xyzw_from_matrix
+from .validate import MAX_GRASPS_BYTES, input_file
 
 if TYPE_CHECKING:
     from .gripper import Gripper
     from .planner import Grasp, PlanResult
 
-__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "atomic_write_text"]
+__all__ = ["FORMAT", "grasps_document", "write_grasps", "read_grasps", "check_grasps",
+           "atomic_write_text"]
 
 FORMAT = "isfgrasp.grasps/1"
 
@@ -117,31 +120,89 @@ def write_grasps(path: str | os.PathLike[str], document: dict[str, Any]) -> Path
     return atomic_write_text(path, json.dumps(document, indent=1) + "\n")
 
 
-def read_grasps(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read and check a grasps file; raises :class:`GraspFileError` naming what is wrong."""
-    p = Path(path)
+def _real(value: Any) -> float | None:
+    """``value`` as a finite float, or None if it is not a finite JSON number."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise GraspFileError("file not found", path=p, fix="give the grasps file that "
-                             "'isfgrasp plan -o' wrote") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise GraspFileError(f"cannot read JSON ({e})", path=p,
-                             fix="give a grasps file written by 'isfgrasp plan'") from None
+        x = float(value)
+    except OverflowError:
+        return None
+    return x if np.isfinite(x) else None
+
+
+def _pose(value: Any) -> NDArray[np.float64] | None:
+    """A 4x4 list of finite numbers as an array, else None."""
+    if not (isinstance(value, list) and len(value) == 4
+            and all(isinstance(r, list) and len(r) == 4 for r in value)):
+        return None
+    rows = [[_real(x) for x in r] for r in value]
+    if any(x is None for r in rows for x in r):
+        return None
+    return np.array(rows, dtype=np.float64)
+
+
+def read_grasps(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and check a grasps file; raises :class:`GraspFileError` naming what is wrong.
+
+    Checked: a readable JSON file of at most :data:`isfgrasp.validate.MAX_GRASPS_BYTES`,
+    an object with ``format`` ``isfgrasp.grasps/1``, ``object`` and ``gripper`` objects,
+    ``grasps`` a list of objects each with a finite 4x4 ``pose`` and ``joints`` mapping
+    names to finite numbers.
+    """
+    fix = "give a grasps file written by 'isfgrasp plan'."
+    p = input_file(path, error=GraspFileError, fix=fix, max_bytes=MAX_GRASPS_BYTES)
+    try:
+        doc = json.loads(p.read_bytes().decode("utf-8"))
+    except RecursionError:
+        raise GraspFileError("the JSON is nested too deeply to be a grasps file.", path=p,
+                             fix=fix) from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:  # JSONDecodeError is a ValueError
+        raise GraspFileError(f"cannot read JSON ({e})", path=p, fix=fix) from None
+    return check_grasps(doc, path=p)
+
+
+def check_grasps(doc: Any, *, path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Check a parsed grasps document (see :func:`read_grasps`); returns it unchanged.
+
+    Raises
+    ------
+    GraspFileError
+        Naming ``path`` (if given) and the field that is wrong.
+    """
+    p = path
+    fix = "give a grasps file written by 'isfgrasp plan'."
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise GraspFileError(f"format is {got!r}, expected {FORMAT!r}", path=p, field="format",
-                             fix="give a grasps file written by 'isfgrasp plan'")
-    for key in ("object", "gripper", "grasps"):
+        raise GraspFileError(f"format is {str(got)[:80]!r}, expected {FORMAT!r}", path=p,
+                             field="format", fix=fix)
+    for key, kind in (("object", dict), ("gripper", dict), ("grasps", list)):
         if key not in doc:
             raise GraspFileError("missing", path=p, field=key,
                                  fix="give a complete file written by 'isfgrasp plan'")
+        if not isinstance(doc[key], kind):
+            raise GraspFileError(f"must be a JSON {'object' if kind is dict else 'list'}, "
+                                 f"got {type(doc[key]).__name__}", path=p, field=key, fix=fix)
+    obj = doc["object"]
+    if obj.get("path") is not None and not isinstance(obj["path"], str):
+        raise GraspFileError("must be a string", path=p, field="object.path", fix=fix)
+    if "scale" in obj and not ((s := _real(obj["scale"])) is not None and s > 0):
+        raise GraspFileError(f"must be a positive finite number, got {str(obj['scale'])[:40]}",
+                             path=p, field="object.scale", fix=fix)
+    for key in ("name", "path", "builtin"):
+        if doc["gripper"].get(key) is not None and not isinstance(doc["gripper"][key], str):
+            raise GraspFileError("must be a string", path=p, field=f"gripper.{key}", fix=fix)
     for i, g in enumerate(doc["grasps"]):
-        pose = np.asarray(g.get("pose"), dtype=np.float64) if "pose" in g else None
-        if pose is None or pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        if not isinstance(g, dict):
+            raise GraspFileError(f"must be a JSON object, got {type(g).__name__}", path=p,
+                                 field=f"grasps[{i}]", fix="re-run 'isfgrasp plan'")
+        if _pose(g.get("pose")) is None:
             raise GraspFileError("pose must be a finite 4x4 matrix", path=p,
                                  field=f"grasps[{i}].pose", fix="re-run 'isfgrasp plan'")
-        if not isinstance(g.get("joints"), dict):
-            raise GraspFileError("joints must be an object of joint name -> value", path=p,
-                                 field=f"grasps[{i}].joints", fix="re-run 'isfgrasp plan'")
+        joints = g.get("joints")
+        if not (isinstance(joints, dict) and all(_real(v) is not None
+                                                 for v in joints.values())):
+            raise GraspFileError("joints must be an object of joint name -> finite number",
+                                 path=p, field=f"grasps[{i}].joints",
+                                 fix="re-run 'isfgrasp plan'")
     return doc

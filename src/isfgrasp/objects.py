@@ -31,7 +31,9 @@ from pykdtree.kdtree import KDTree
 from scipy.sparse import csgraph
 
 from . import _pointcloud_io as pio
+from ._mesh_headers import check_mesh_header
 from .errors import InputError, ObjectFormatError
+from .validate import MAX_COORDINATE_M, MAX_FACES, MAX_POINTS, input_file
 
 __all__ = [
     "ObjectData",
@@ -156,10 +158,7 @@ def load_object(
     """
     path = Path(path)
     factor = _resolve_scale(scale, units, path)
-    if not path.is_file():
-        what = "is a directory" if path.is_dir() else "does not exist"
-        raise ObjectFormatError(f"the file {what}.", path=path,
-                                fix="check the path to the object file.")
+    input_file(path, error=ObjectFormatError, fix="check the path to the object file.")
     suffix = path.suffix.lower()
     if suffix == ".pcd":
         return object_from_points(*pio.read_pcd(path), scale=factor, path=path)
@@ -172,6 +171,7 @@ def load_object(
             f"unknown file type {suffix or '(no extension)'!r}.", path=path,
             fix=f"use a mesh ({' '.join(MESH_SUFFIXES)}) or a point cloud "
                 f"({' '.join(CLOUD_SUFFIXES)}, .ply without faces).")
+    check_mesh_header(path, error=ObjectFormatError)
     try:
         loaded = trimesh.load(path, process=False)
         if isinstance(loaded, trimesh.Scene):
@@ -220,12 +220,18 @@ def object_from_mesh(
     if len(faces) == 0:
         raise ObjectFormatError("the mesh has no faces.", path=where, field="faces",
                                 fix="pass its points to object_from_points instead.")
+    if len(faces) > MAX_FACES or len(vertices) > MAX_POINTS:
+        raise ObjectFormatError(f"the mesh has {len(faces)} faces and {len(vertices)} vertices; "
+                                f"the limits are {MAX_FACES} and {MAX_POINTS} "
+                                "(docs/limits.md).", path=where, field="faces",
+                                fix="simplify the mesh (e.g. quadric decimation).")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ObjectFormatError(
             f"face indices run from {faces.min()} to {faces.max()} but there are "
             f"{len(vertices)} vertices.", path=where, field="faces",
             fix="repair the mesh so that faces index existing vertices.")
     _check_finite(vertices, where, "vertices")
+    _check_coordinates(vertices, factor, where, "vertices")
     scaled = trimesh.Trimesh(vertices * factor, faces, process=True)  # merges duplicates
     points = np.array(scaled.vertices, dtype=np.float64)
     return ObjectData(path=where, scale=factor, points=points, normals=None, mesh=scaled)
@@ -258,6 +264,11 @@ def object_from_points(
     if len(pts) == 0:
         raise ObjectFormatError("the point cloud is empty.", path=where, field="points",
                                 fix="give at least a few hundred surface points.")
+    if len(pts) > MAX_POINTS:
+        raise ObjectFormatError(f"the cloud has {len(pts)} points; the limit is {MAX_POINTS} "
+                                "(docs/limits.md).", path=where, field="points",
+                                fix="downsample it first (e.g. to a 1 mm voxel grid).")
+    _check_coordinates(pts, factor, where, "points")
     nrm = None
     if normals is not None:
         nrm = _as_points(normals, where, "normals")
@@ -313,6 +324,16 @@ def _as_points(a: ArrayLike, path: Path | None, field: str) -> Array:
                                 path=path, field=field, fix=f"pass {field} as (n, 3).")
     _check_finite(arr, path, field)
     return arr
+
+
+def _check_coordinates(arr: Array, factor: float, path: Path | None, field: str) -> None:
+    """Coordinates after scaling must lie within +-MAX_COORDINATE_M metres."""
+    biggest = float(np.abs(arr).max()) * factor if arr.size else 0.0
+    if not biggest <= MAX_COORDINATE_M:
+        raise ObjectFormatError(
+            f"a coordinate is {biggest:.3g} m after scaling by {factor:g}; the limit is "
+            f"+-{MAX_COORDINATE_M:g} m (docs/limits.md).", path=path, field=field,
+            fix="check the units / scale, and move the part near the origin.")
 
 
 def _check_finite(arr: Array, path: Path | None, field: str) -> None:

@@ -21,13 +21,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .collision import Collider, object_signed_distance
-from .errors import InputError
+from .errors import InputError, ObjectFormatError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
 from .hold import GRAVITY, finger_contacts, mass_properties, required_grip_force
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
 from .sampling import RegretSampler, kmeans_centres, start_pose
+from .validate import MAX_OBJECT_EXTENT_M
 
 if TYPE_CHECKING:
     from .gripper import Gripper
@@ -126,25 +127,16 @@ class PlanConfig:
     rank_by: str = "fit"
 
     def validate(self) -> None:
+        """Raise :class:`InputError` naming the first field of the wrong type or out of its
+        range (ranges: :data:`isfgrasp.settings.PLAN_FIELDS`)."""
+        from .fitting import FitConfig
+        from .settings import PLAN_FIELDS, check_fields
+
+        check_fields(self, PLAN_FIELDS, "PlanConfig")
+        if not isinstance(self.fit, FitConfig):
+            raise InputError(f"fit = {self.fit!r} is not a FitConfig.", field="PlanConfig.fit",
+                             fix="pass fit=FitConfig(...).")
         self.fit.validate()
-        for name, ok in [
-            ("samples", self.samples >= 1), ("clusters", self.clusters >= 1),
-            ("gamma", self.gamma >= 0), ("spacing", self.spacing > 0),
-            ("clearance", self.clearance >= 0),
-            ("collision_tolerance", self.collision_tolerance >= 0),
-            ("min_coverage", 0 <= self.min_coverage <= 1),
-            ("preferred_coverage", 0 <= self.preferred_coverage <= 1),
-            ("coverage_distance", self.coverage_distance > 0),
-            ("grip_force", self.grip_force > 0), ("hold_safety", self.hold_safety >= 1),
-            ("friction", self.friction > 0), ("density", self.density > 0),
-            ("object_mass", self.object_mass is None or self.object_mass > 0),
-            ("contact_distance", self.contact_distance > 0),
-            ("rank_by", self.rank_by in ("hold", "fit")),
-        ]:
-            if not ok:
-                raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
-                                 field=f"PlanConfig.{name}",
-                                 fix="see the PlanConfig docstring")
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,7 +246,13 @@ class Planner:
         t0 = time.perf_counter()
         g = self.gripper
         widths = [g.width(g.lower), g.width(g.upper)]
-        check_scale(obj, jaw_min=min(widths), jaw_max=max(widths))  # logs a warning
+        hint = check_scale(obj, jaw_min=min(widths), jaw_max=max(widths))  # logs a warning
+        size = float(np.ptp(obj.points, axis=0).max())
+        if size > MAX_OBJECT_EXTENT_M:
+            raise ObjectFormatError(
+                f"the object is {size:.3g} m across; the limit is {MAX_OBJECT_EXTENT_M:g} m "
+                "(docs/limits.md).", path=obj.path, field="scale",
+                fix=(hint or "check the object's units") + ".")
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))
@@ -381,17 +379,22 @@ def object_mass(obj: ObjectData, *, density: float, mass: float | None = None
     """``(mass kg, centre of mass (3,))``: of the solid mesh, or for a cloud of its convex
     hull (a partial view underestimates it; pass ``mass`` when it is known)."""
     if obj.mesh is not None:
-        m, com, _ = mass_properties(obj.mesh, density, mass)
+        m, com, _ = mass_properties(obj.mesh, density, mass, where=obj.path)
         return m, com
     from scipy.spatial import ConvexHull, QhullError
 
     pts = np.asarray(obj.points, dtype=np.float64)
+    if mass is not None:
+        return float(mass), pts.mean(axis=0)
     try:
         volume = float(ConvexHull(pts).volume)
     except (QhullError, ValueError):
         volume = 0.0
-    m = density * volume if mass is None else float(mass)
-    return (m if m > 0 else 1e-3), pts.mean(axis=0)
+    if not volume > 0:
+        log.warning("%s: the cloud's convex hull has no volume (flat or too few points); "
+                    "assuming a mass of 1 g (pass --mass)", obj.path or "the object")
+        return 1e-3, pts.mean(axis=0)
+    return density * volume, pts.mean(axis=0)
 
 
 def dense_surface_samples(mesh: object, spacing: float, *, seed: int = 0) -> Array:

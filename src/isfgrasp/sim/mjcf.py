@@ -363,7 +363,8 @@ def build_model(
                 joint_names.append(jname)
                 joint_entry.append(e)
         bodies.append(body)
-        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
+        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density,
+                                         quiet=True))
         if link in decs:
             _add_meshes(asset, body, f"hand{i}", decs[link], "hand")
         elif geometry == "sdf" and link in gripper.link_meshes:

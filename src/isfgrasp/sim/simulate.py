@@ -15,6 +15,7 @@ import trimesh
 from pykdtree.kdtree import KDTree
 
 from ..errors import GraspFileError, InputError, ObjectFormatError
+from ..validate import input_file, is_file
 from .config import SimConfig
 from .lift import LiftResult, lift_test
 from .mjcf import build_model
@@ -34,7 +35,8 @@ Progress = Callable[[int, int, GraspSimResult], None]
 
 def resolve_gripper(spec: Gripper | str | os.PathLike[str] | None,
                     doc: Mapping[str, Any] | None = None,
-                    base: Path | None = None) -> tuple[Gripper, str | None]:
+                    base: Path | None = None, source: str | None = None
+                    ) -> tuple[Gripper, str | None]:
     """A gripper from a Gripper, a ``*.gripper.toml`` path, a built-in name, or (None) the
     grasps file's ``gripper`` record; returns ``(gripper, path or None)``.
 
@@ -51,12 +53,13 @@ def resolve_gripper(spec: Gripper | str | os.PathLike[str] | None,
     if spec is not None:
         text = str(spec)
         path = Path(text).expanduser()
-        if path.is_file():
+        if is_file(path) or path.suffix == ".toml":
             return load_gripper(path), str(path.resolve())
         if text in builtin_names():
             p = builtin_gripper_path(text)
             return load_gripper(p), str(p)
         raise InputError(f"gripper {text!r} is neither a file nor a built-in gripper.",
+                         field="gripper",
                          fix=f"pass a *.gripper.toml or one of {', '.join(builtin_names())}.")
     record = (doc or {}).get("gripper") or {}
     recorded = record.get("path")
@@ -64,14 +67,21 @@ def resolve_gripper(spec: Gripper | str | os.PathLike[str] | None,
         path = Path(recorded).expanduser()
         if not path.is_absolute() and base is not None:
             path = base / path
-        if path.is_file():
+        if is_file(path):
             return load_gripper(path), str(path.resolve())
     builtin = record.get("builtin")
     if builtin:
+        if builtin not in builtin_names():
+            raise GraspFileError(f"the grasps file names the built-in gripper {builtin!r}, "
+                                 "which this isfgrasp does not have (known: "
+                                 f"{', '.join(builtin_names())}).", path=source,
+                                 field="gripper.builtin",
+                                 fix="pass the gripper (--gripper PATH or a built-in name).")
         p = builtin_gripper_path(str(builtin))
         return load_gripper(p), str(p)
     raise GraspFileError(f"the gripper recorded in the grasps file ({recorded!r}) does not "
-                         "exist and it names no built-in gripper.", field="gripper.path",
+                         "exist and it names no built-in gripper.", path=source,
+                         field="gripper.path",
                          fix="pass the gripper (--gripper PATH or a built-in name).")
 
 
@@ -85,20 +95,19 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
             raise GraspFileError("the grasps file records no object path.", path=source,
                                  field="object.path", fix="pass the object (--object PATH).")
         path = Path(recorded).expanduser()
-        if not path.is_absolute() and base is not None and (base / path).is_file():
+        if not path.is_absolute() and base is not None and is_file(base / path):
             path = base / path
-        if not path.is_file():
+        if not is_file(path):
             raise ObjectFormatError(f"the object mesh {str(path)!r} recorded in the grasps "
                                     "file does not exist.", path=source, field="object.path",
                                     fix="pass the object (--object PATH --scale S).")
     else:
-        path = Path(object_path).expanduser()
-        if not path.is_file():
-            raise ObjectFormatError("the object mesh does not exist.", path=path,
-                                    fix="check the path to the object file.")
+        path = input_file(Path(object_path).expanduser(), error=ObjectFormatError,
+                          fix="check the path to the object file.")
     if scale is None:
         scale = record.get("scale", 1.0)
-    if not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0:
+    if (isinstance(scale, bool) or not isinstance(scale, int | float)
+            or not np.isfinite(scale) or scale <= 0):
         raise GraspFileError(f"object scale must be a positive number, got {scale!r}.",
                              path=source, field="object.scale", fix="pass --scale S.")
     return path, float(scale)
@@ -262,18 +271,14 @@ def simulate_grasps(
     MissingExtraError
         If mujoco or coacd is not installed.
     """
-    from ..io import FORMAT, read_grasps
+    from ..io import check_grasps, read_grasps
     from ..objects import load_object
 
     t_start = time.perf_counter()
     source: str | None = None
     base: Path | None = None
     if isinstance(grasps, Mapping):
-        doc: Mapping[str, Any] = grasps
-        if doc.get("format") != FORMAT:
-            raise GraspFileError(f"format is {doc.get('format')!r}, expected {FORMAT!r}.",
-                                 field="format", fix="pass a document written by "
-                                 "'isfgrasp plan'.")
+        doc: Mapping[str, Any] = check_grasps(dict(grasps))
     else:
         source = str(Path(grasps).resolve())
         base = Path(source).parent
@@ -293,7 +298,7 @@ def simulate_grasps(
         cfg = dataclasses.replace(cfg, friction=friction)
     cfg = cfg.validate()
 
-    g, gripper_path = resolve_gripper(gripper, doc, base)
+    g, gripper_path = resolve_gripper(gripper, doc, base, source)
     notes: list[str] = []
     planned_for = (doc.get("gripper") or {}).get("name")
     names = set(g.joint_names)
@@ -346,14 +351,15 @@ def simulate_grasps(
                                  f"{sorted(names)}.")
             q = np.array([float(joints[n]) for n in g.joint_names])
             setup = setup_grasp(sm, e.get("pose"), q, config=cfg, object2world=object2world)
+        except InputError as exc:  # one bad grasp entry must not stop the report
+            lift = _failed(f"cannot simulate: {exc}", len(g.fingers))
+        else:
+            # anything raised here is a fault of the simulator or of this code, not a grasp
+            # that fails to hold: it surfaces to the caller
             lift = lift_test(sm, setup, config=cfg, table=table, margin=margin)
             if e.get("collision_free") is False:
                 lift = dataclasses.replace(
                     lift, notes=(*lift.notes, "the planner marked this grasp as colliding"))
-        except Exception as exc:  # one bad grasp must not stop the report
-            if not isinstance(exc, InputError | ValueError):
-                logger.warning("grasp rank %s: %s", rank, exc, exc_info=True)
-            lift = _failed(f"cannot simulate: {exc}", len(g.fingers))
         results.append(GraspSimResult(rank, lift, planned_pose, planned_q))
         if progress is not None:
             progress(i, len(entries), results[-1])
