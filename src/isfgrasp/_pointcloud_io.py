@@ -326,13 +326,28 @@ def cloud_from_ply_raw(raw: dict[str, Any], path: Path) -> Cloud:
                                     fix="a point cloud needs vertex properties x y z.")
 
     def column(name: str) -> Array:
-        return np.asarray(data[name], dtype=np.float64).reshape(-1)
+        try:
+            return np.asarray(data[name], dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError, KeyError, IndexError) as exc:
+            raise ObjectFormatError(f"vertex property {name!r} cannot be read as numbers "
+                                    f"({exc}).", path=path, field="vertex",
+                                    fix="write one number per property and vertex.") from None
 
-    points = np.column_stack([column(c) for c in ("x", "y", "z")])
+    xyz = [column(c) for c in ("x", "y", "z")]
+    if len({len(c) for c in xyz}) != 1:
+        raise ObjectFormatError("the vertex properties x, y, z have different lengths.",
+                                path=path, field="vertex", fix="the file is corrupt; save "
+                                "it again.")
+    points = np.column_stack(xyz)
     for names in (("nx", "ny", "nz"), _PCD_NORMALS):
         present = [c in props for c in names]
         if all(present):
-            return points, np.column_stack([column(c) for c in names])
+            nrm = [column(c) for c in names]
+            if any(len(c) != len(points) for c in nrm):
+                raise ObjectFormatError("the normals and points have different lengths.",
+                                        path=path, field="vertex",
+                                        fix="the file is corrupt; save it again.")
+            return points, np.column_stack(nrm)
         if any(present):
             raise ObjectFormatError(f"the vertex properties are {' '.join(props)}: some but "
                                     f"not all of {' '.join(names)}.", path=path,

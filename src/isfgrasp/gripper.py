@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from isfgrasp import _urdf
 from isfgrasp._kinematics import KinematicTable, chain_pose
+from isfgrasp._progress import announce_compile
 from isfgrasp.errors import GripperFormatError, InputError
 from isfgrasp.validate import MAX_PATCH_SAMPLES, MAX_TOML_BYTES, input_file, is_file
 
@@ -251,8 +252,13 @@ def load_gripper(path: str | Path, *, patch_spacing: float = 0.001) -> Gripper:
     GripperFormatError
         Naming the file, the key and the fix, for any problem in the description.
     """
-    path = input_file(path, error=GripperFormatError, fix="pass the path of a *.gripper.toml.",
-                      max_bytes=MAX_TOML_BYTES)
+    announce_compile()
+    try:
+        path = input_file(path, error=GripperFormatError, max_bytes=MAX_TOML_BYTES,
+                          fix="pass the path of a *.gripper.toml.")
+    except GripperFormatError as exc:
+        raise GripperFormatError(f"cannot read the gripper file: {exc.message}",
+                                 path=exc.path, fix=exc.fix) from None
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except RecursionError:

@@ -89,8 +89,12 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
         grasps += rest
     n_free = result.n_collision_free
     plan_s = result.timing["plan_s"]
+    from . import __version__
+    from .settings import config_to_dict
+
     return {
         "format": FORMAT,
+        "isfgrasp_version": __version__,
         "object": {"path": object_path, "scale": float(scale),
                    "frame": "object file coordinates after scale"},
         "gripper": {"name": gripper.name,
@@ -108,6 +112,9 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    "grip_force_n": cfg.grip_force, "hold_safety": cfg.hold_safety,
                    "friction": cfg.friction, "contact_distance_m": cfg.contact_distance,
                    "rank_by": cfg.rank_by},
+        # every setting that changes the result: 'isfgrasp plan --replan FILE' repeats the run
+        "settings": {"plan": config_to_dict(cfg),
+                     "output": {"include_colliding": bool(include_colliding)}},
         "timing": {"preprocess_s": result.timing["preprocess_s"], "plan_s": plan_s,
                    "total_s": total_s if total_s is not None else
                    result.timing["preprocess_s"] + plan_s,

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ._progress import Ticker, announce_compile
 from .collision import Collider, object_signed_distance
 from .errors import InputError, ObjectFormatError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
@@ -243,6 +244,7 @@ class Planner:
         the k-means centres (once per object)."""
         cfg = self.config
         cfg.validate()
+        announce_compile()
         t0 = time.perf_counter()
         g = self.gripper
         widths = [g.width(g.lower), g.width(g.upper)]
@@ -355,7 +357,9 @@ class Planner:
         centre0 = g.contact_center(q0)
         fail_error = cfg.fit.outlier_distance * 2.0 ** (cfg.fit.levels - 1)
         records: list[Grasp] = []
+        ticker = Ticker("planning: sample", cfg.samples)
         for i in range(cfg.samples):
+            ticker.tick(i, f"{sum(r.collision_free for r in records)} collision-free")
             k = sampler.choose()
             start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
             grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)

@@ -148,8 +148,9 @@ def config_from_dict(data: Mapping[str, Any], *, path: str | os.PathLike[str] | 
     if unknown:
         raise InputError(f"unknown settings {unknown}.", path=path, field=f"fit.{unknown[0]}",
                          fix=f"use only FitConfig fields: {', '.join(FIT_FIELDS)}.")
-    plain = {k: (None if v == "none" and PLAN_FIELDS[k][0] in ("float?", "point?") else v)
-             for k, v in data.items() if k != "fit"}
+    plain: dict[str, Any] = {
+        k: (None if v == "none" and PLAN_FIELDS[k][0] in ("float?", "point?") else v)
+        for k, v in data.items() if k != "fit"}
     if isinstance(plain.get("viewpoint"), list):
         plain["viewpoint"] = tuple(plain["viewpoint"])
     fit = dataclasses.replace(cfg.fit, **fit_data) if fit_data else cfg.fit

@@ -27,7 +27,7 @@ MAX_GRASPS_BYTES = 256 * 1024**2  # a grasps file (JSON)
 MAX_TOML_BYTES = 16 * 1024**2  # a gripper or settings TOML, a URDF
 MAX_POINTS = 20_000_000  # points of a cloud, vertices of a mesh
 MAX_FACES = 20_000_000  # triangles of a mesh
-MAX_COORDINATE_M = 1e4  # |coordinate| after scaling, metres
+MAX_COORDINATE_M = 1e6  # |coordinate| after scaling, metres
 MAX_OBJECT_EXTENT_M = 5.0  # largest side of the object's bounding box, metres
 MAX_GRIPPER_EXTENT_M = 2.0  # largest side of any gripper link's geometry, metres
 MAX_PATCH_SAMPLES = 1_000_000  # contact-patch samples of one finger
@@ -35,7 +35,8 @@ MAX_PLAN_SAMPLES = 100_000  # PlanConfig.samples
 MAX_URDF_NUMBER = 1e6  # |number| in a URDF attribute
 
 
-def _stat(path: Path, error: type[InputError], fix: str) -> os.stat_result | None:
+def _stat(path: Path, error: type[InputError], fix: str,
+          field: str | None = None) -> os.stat_result | None:
     try:
         return path.stat()
     except FileNotFoundError:
@@ -46,7 +47,7 @@ def _stat(path: Path, error: type[InputError], fix: str) -> os.stat_result | Non
                errno.EACCES: "permission denied",
                errno.ENOTDIR: "a part of the path is a file, not a folder"}.get(
                    exc.errno or 0, exc.strerror or type(exc).__name__)
-        raise error(f"cannot open the file: {why}.", path=path, fix=fix) from None
+        raise error(f"cannot open the file: {why}.", path=path, field=field, fix=fix) from None
 
 
 def is_file(path: str | os.PathLike[str]) -> bool:
@@ -71,7 +72,7 @@ def input_file(path: str | os.PathLike[str], *, error: type[InputError] = InputE
     if st is None:
         raise error("the file does not exist.", path=p, fix=fix)
     if stat.S_ISDIR(st.st_mode):
-        raise error("this is a folder, not a file.", path=p, fix=fix)
+        raise error("this is a directory, not a file.", path=p, fix=fix)
     if not stat.S_ISREG(st.st_mode):
         raise error("this is not a regular file (a device, pipe or socket).", path=p, fix=fix)
     if st.st_size > max_bytes:
@@ -100,10 +101,10 @@ def output_path(path: str | os.PathLike[str] | None, *, field: str) -> Path:
                          fix="give a file name, e.g. grasps.json.")
     p = Path(path)
     fix = "choose another output file."
-    st = _stat(p, InputError, fix)
+    st = _stat(p, InputError, fix, field)
     if st is not None:
         if stat.S_ISDIR(st.st_mode):
-            raise InputError("this is a folder, not a file.", path=p, field=field,
+            raise InputError("this is a directory, not a file.", path=p, field=field,
                              fix=f"give a file name inside it, e.g. {p / 'out'}.")
         if not stat.S_ISREG(st.st_mode):
             raise InputError("this is not a regular file.", path=p, field=field, fix=fix)
@@ -114,7 +115,7 @@ def output_path(path: str | os.PathLike[str] | None, *, field: str) -> Path:
     # the nearest existing ancestor must be a folder we may write into
     parent = resolved.parent
     while True:
-        pst = _stat(parent, InputError, fix)
+        pst = _stat(parent, InputError, fix, field)
         if pst is not None:
             break
         if parent.parent == parent:

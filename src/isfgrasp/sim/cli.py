@@ -9,7 +9,9 @@ one line per grasp (progress) and a summary, and writes the JSON report and, wit
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 from .report import GraspSimResult, write_sim_report
 from .simulate import simulate_grasps
@@ -39,6 +41,10 @@ def simulate_command(args: argparse.Namespace) -> int:
     IsfgraspError
         For bad input or a missing ``sim`` extra (the caller prints it).
     """
+    from ..validate import check_outputs
+
+    image = getattr(args, "image", None)
+    check_outputs(**{"-o": args.output, "--image": image})  # before any work
     report = simulate_grasps(
         args.grasps, object_path=args.object, scale=args.scale, gripper=args.gripper,
         top=args.top, table=args.table, progress=_line,
@@ -46,12 +52,23 @@ def simulate_command(args: argparse.Namespace) -> int:
         margin=not getattr(args, "no_margin", False),
         geometry="sdf" if getattr(args, "sdf", False) else "convex",
     )
-    path = write_sim_report(report, args.output)
-    image = getattr(args, "image", None)
+    # the picture goes to a temporary name first and the report is written last, so a
+    # failure in either leaves the files from an earlier run as they were
+    staged = None
     if image is not None:
         from .image import render_sim_grasps
 
-        image = render_sim_grasps(image, report, gripper=args.gripper)
+        image = Path(image)
+        staged = render_sim_grasps(image.with_name(f".{image.name}.staged.png"), report,
+                                   gripper=args.gripper)
+    try:
+        path = write_sim_report(report, args.output)
+    except BaseException:
+        if staged is not None:
+            staged.unlink(missing_ok=True)
+        raise
+    if staged is not None and image is not None:
+        os.replace(staged, image)
     ok = sum(g.success for g in report.grasps)
     _say(f"{ok} of {len(report.grasps)} grasps hold at {report.config.grip_force:g} N "
          f"({'table' if report.table else 'floating'}); report: {path}"

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
 from scipy.spatial import ConvexHull, QhullError
 
+from .._progress import log as progress
 from ._deps import require_coacd
 
 __all__ = [
@@ -674,6 +675,8 @@ def coacd_parts(
             if cached is not None:
                 return cached
     coacd = require_coacd()
+    progress.info("convex decomposition with CoACD (threshold %g, %d faces; not cached yet, "
+                  "10 s to a few minutes)", threshold, len(mesh.faces))
     cmesh = coacd.Mesh(
         np.ascontiguousarray(mesh.vertices, dtype=np.float64),
         np.ascontiguousarray(mesh.faces, dtype=np.int32),
