@@ -129,7 +129,7 @@ def cli_cases(folder: Path, corpus: list[tuple[str, bytes]], n: int) -> list[tup
     plain = ["plan", str(box), "--gripper", "groove-r10", "--samples", "2"]
     odd = folder / "odd"
     odd.mkdir(exist_ok=True)
-    for name, extra in [
+    for _name, extra in [
         ("-o is a directory", ["-o", str(odd)]),
         ("-o under a regular file", ["-o", str(box / "x.json")]),
         ("-o under /proc", ["-o", "/proc/isfgrasp-fuzz.json"]),
@@ -272,7 +272,8 @@ def main() -> None:
                     + " |" for f in fc.FORMATS)
     md = f"""# Fuzz run (benchmarks/bench_fuzz.py)
 
-`python benchmarks/bench_fuzz.py --per-format {args.per_format} --cli {args.cli} --seed {args.seed}`:
+`python benchmarks/bench_fuzz.py --per-format {args.per_format} --cli {args.cli} \
+--seed {args.seed}`:
 {len(results)} malformed library inputs (every {args.plan_every}th loadable mesh or cloud also
 planned on, 2 samples) and {len(cli)} command lines (corpus files, bad output paths and
 options), {summary['wall_s'] / 60:.0f} min wall time; load average
@@ -285,7 +286,8 @@ options), {summary['wall_s'] / 60:.0f} min wall time; load average
 | out of memory (MemoryError, killed, or traced peak > 1 GiB) | {summary['ooms']} |
 | bad inputs rejected in more than {SLOW_REJECT_S:g} s | {len(slow)} |
 | command-line tracebacks | {tracebacks} |
-| command-line exit codes other than 0/2, or errors not one last line | {summary['cli_bad_exit_or_message']} |
+| command-line exit codes other than 0/2, or errors not one last line | {
+    summary['cli_bad_exit_or_message']} |
 | outputs changed (or temporary files left) by a failed run | {clobbered} |
 
 Rejections: median {summary['median_reject_s'] * 1e3:.0f} ms, slowest

@@ -106,13 +106,13 @@ def seed_files() -> dict[str, bytes]:
     pts, nrm = sphere.vertices, sphere.vertex_normals
     rows = "\n".join(" ".join(f"{v:.6f}" for v in (*p, *n)) for p, n in zip(pts, nrm,
                                                                            strict=True))
-    ply = ("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
-           "property float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
-           "end_header\n" % len(pts)) + rows + "\n"
+    ply = (f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\nproperty float x\n"
+           "property float y\nproperty float z\nproperty float nx\nproperty float ny\n"
+           "property float nz\nend_header\n") + rows + "\n"
     out["cloud.ply"] = ply.encode()
     pcd = ("VERSION .7\nFIELDS x y z normal_x normal_y normal_z\nSIZE 4 4 4 4 4 4\n"
-           "TYPE F F F F F F\nCOUNT 1 1 1 1 1 1\nWIDTH %d\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
-           "POINTS %d\nDATA ascii\n" % (len(pts), len(pts))) + rows + "\n"
+           f"TYPE F F F F F F\nCOUNT 1 1 1 1 1 1\nWIDTH {len(pts)}\nHEIGHT 1\n"
+           f"VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(pts)}\nDATA ascii\n") + rows + "\n"
     out["cloud.pcd"] = pcd.encode()
     out["cloud.xyz"] = (rows + "\n").encode()
     buf = io.BytesIO()

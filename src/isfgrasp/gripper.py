@@ -431,6 +431,11 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
         why = "is not below the base link" if link in model.links else "is not in the URDF"
         raise GripperFormatError(f"link '{link}' {why}.", path=source, field=f"{field}.link",
                                  fix=f"use one of {list(table.link_names)}.")
+    if link not in link_meshes:
+        raise GripperFormatError(f"finger link '{link}' has no <collision> or <visual> "
+                                 "geometry; the collision test and the settling need it.",
+                                 path=source, field=f"{field}.link",
+                                 fix="give the link its finger's geometry in the URDF.")
     if ("contact_mesh" in entry) == ("contact_faces" in entry):
         raise GripperFormatError("give exactly one of 'contact_mesh' and 'contact_faces'.",
                                  path=source, field=field,
