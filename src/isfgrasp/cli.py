@@ -1,4 +1,4 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick | view``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code: 0 success, 2 bad
 input (one line naming the file, the field and the fix), 1 an unexpected failure (one line,
@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import __version__
+from .cell_cli import accept_negative_numbers, cell_options, run_cell_plan, wants_cell
 from .errors import GraspFileError, InputError, IsfgraspError, one_line
 from .validate import check_outputs, is_file
 
@@ -168,10 +169,11 @@ def _parser() -> argparse.ArgumentParser:
                        help="also list colliding / non-executable samples, after the others")
         _verbosity(p, False)
 
-    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud)")
-    p.add_argument("object", type=Path, nargs="?",
-                   help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud (with --replan: "
-                        "default the recorded object)")
+    p = sub.add_parser("plan", help="plan grasps of an object (mesh or point cloud), or of "
+                                    "parts on a table seen by cameras")
+    p.add_argument("object", type=Path, nargs="*",
+                   help="STL/OBJ/PLY/OFF/GLB mesh or PLY/PCD/XYZ/NPY cloud; several clouds "
+                        "are views of one scene (with --replan: default the recorded object)")
     p.add_argument("--gripper", help="*.gripper.toml path or built-in name (required unless "
                    "--replan)")
     p.add_argument("--replan", type=Path, metavar="GRASPS",
@@ -180,11 +182,10 @@ def _parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--scale", type=float, help="factor from file units to metres")
     g.add_argument("--units", choices=["m", "cm", "mm"], help="units of the file")
-    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="camera position (file frame, metres) to orient cloud normals")
     p.add_argument("-o", "--output", type=_out, default=Path("grasps.json"))
     p.add_argument("--image", type=_out, help="also write a PNG of the best grasps")
     plan_options(p)
+    cell_options(p)
 
     d = sub.add_parser("demo", help="plan on the built-in object with a built-in gripper")
     d.add_argument("--gripper", default=DEMO_GRIPPER, help=f"default {DEMO_GRIPPER}")
@@ -202,6 +203,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--gripper", help="default: the gripper in the grasps file")
     s.add_argument("--top", type=int, default=5, help="grasps to simulate (default 5)")
     s.add_argument("--table", action="store_true", help="object resting on a table")
+    s.add_argument("--object-pose", type=Path, metavar="POSE.json",
+                   help="4x4 object-to-cloud pose (JSON list of 4 rows) placing the true mesh "
+                        "in the grasps' frame; with the file's scene.table the part rests on "
+                        "that table and each grasp runs from its pre-grasp")
     s.add_argument("--grip-force", type=float, help="operating grip force per finger, N (10)")
     s.add_argument("--friction", type=float, help="friction coefficient (0.5)")
     s.add_argument("--no-margin", action="store_true", help="skip the force-margin bisection")
@@ -211,6 +216,24 @@ def _parser() -> argparse.ArgumentParser:
                         "(exact cross-check, much slower)")
     s.add_argument("-o", "--output", type=_out, default=Path("simreport.json"))
     _verbosity(s, False)
+    from .sim.cli import add_pick_parser
+
+    add_pick_parser(sub)
+
+    w = sub.add_parser("view", help="write a self-contained HTML page showing the grasps in 3-D")
+    w.add_argument("grasps", type=Path, help="grasps file written by 'isfgrasp plan'")
+    w.add_argument("-o", "--output", type=_out, default=Path("grasps.html"))
+    w.add_argument("--object", type=Path, help="default: the path in the grasps file")
+    w.add_argument("--scale", type=float, help="default: the scale in the grasps file")
+    w.add_argument("--gripper", help="default: the gripper in the grasps file")
+    w.add_argument("--top", type=int, help="show only the first N grasps (default: all)")
+    _verbosity(w, False)
+    for name, parser in sub.choices.items():
+        if name == "pick":
+            _verbosity(parser, False)
+
+    for parser in (ap, *sub.choices.values()):
+        accept_negative_numbers(parser)
     return ap
 
 
@@ -230,8 +253,6 @@ def _plan_config(args: argparse.Namespace, recorded: dict[str, Any] | None) -> A
         config = load_config(args.config, base=config)
     given = {field: getattr(args, opt) for opt, field in _OPTION_FIELDS.items()
              if getattr(args, opt) is not None}
-    if getattr(args, "viewpoint", None) is not None:
-        given["viewpoint"] = list(args.viewpoint)
     return config_from_dict(given, base=config, path="command line")
 
 
@@ -245,7 +266,7 @@ def _replan_inputs(args: argparse.Namespace) -> tuple[dict[str, Any], Path, str,
         raise GraspFileError("the grasps file records no settings (written by an older "
                              "isfgrasp).", path=args.replan, field="settings.plan",
                              fix="plan again with the options it was made with.")
-    obj = args.object or doc["object"].get("path")
+    obj = args.object[0] if args.object else doc["object"].get("path")
     if not obj:
         raise GraspFileError("no object path is recorded.", path=args.replan,
                              field="object.path", fix="give the object as the first argument.")
@@ -303,13 +324,26 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .sim.cli import simulate_command
 
         return simulate_command(args)
+    if args.command == "pick":
+        from .sim.cli import pick_command
+
+        return pick_command(args)
+    if args.command == "view":
+        from .viewer import write_viewer
+
+        check_outputs(**{"-o": args.output})
+        out = write_viewer(args.grasps, args.output, object_path=args.object,
+                           scale=args.scale, gripper=args.gripper, top=args.top)
+        print(f"viewer written to {out} (open it in a browser)")
+        return 0
     if args.command == "demo":
         return _run_plan(demo_object_path(), args.gripper, scale=DEMO_SCALE, units=None,
                          config=_plan_config(args, None), output=args.output,
                          image=args.image, include_colliding=bool(args.include_colliding),
                          top=args.top)
     recorded: dict[str, Any] = {}
-    obj, gripper, scale = args.object, args.gripper, args.scale
+    obj = args.object[0] if args.object else None
+    gripper, scale = args.gripper, args.scale
     if args.replan is not None:
         recorded, obj, gripper, scale = _replan_inputs(args)
     if obj is None:
@@ -322,9 +356,13 @@ def _dispatch(args: argparse.Namespace) -> int:
     include = args.include_colliding
     if include is None:
         include = bool((recorded.get("output") or {}).get("include_colliding", False))
-    return _run_plan(obj, gripper, scale=scale, units=args.units,
-                     config=_plan_config(args, recorded or None), output=args.output,
-                     image=args.image, include_colliding=include, top=args.top)
+    config = _plan_config(args, recorded or None)
+    if args.replan is None and wants_cell(args):
+        args.include_colliding = include
+        return run_cell_plan(args, config)
+    return _run_plan(obj, gripper, scale=scale, units=args.units, config=config,
+                     output=args.output, image=args.image, include_colliding=include,
+                     top=args.top)
 
 
 def main(argv: list[str] | None = None) -> int:
