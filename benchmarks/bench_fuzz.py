@@ -2,12 +2,12 @@
 
 Library calls run in a worker subprocess (one case at a time, restarted after a hang or a
 death) that reports per case the outcome (ok / isfgrasp error / other exception), the wall
-time and the peak of traced allocations (numpy reports its buffers to tracemalloc). Command
+time and the growth of its resident memory (sampled every 5 ms) over the case. Command
 lines run as ``python -m isfgrasp.cli ...`` subprocesses with outputs that already exist:
 after a failed run they must be unchanged and no temporary file may be left.
 
 Counted: crashes (an exception that is not isfgrasp's), hangs (no answer in --timeout s),
-out-of-memory (MemoryError, a killed worker, or a traced peak over 1 GiB), rejections
+out-of-memory (MemoryError, a killed worker, or resident memory growing by over 1 GiB), rejections
 slower than 2 s, command-line tracebacks or exit codes other than 0/2, error messages of
 more than one line, outputs changed by a failed run.
 
@@ -42,7 +42,7 @@ SLOW_REJECT_S = 2.0
 def worker() -> None:
     """Read ``fmt<TAB>path<TAB>plan`` lines, answer one JSON line each."""
     import logging
-    import tracemalloc
+    import threading
     import warnings
 
     logging.disable(logging.WARNING)
@@ -52,18 +52,31 @@ def worker() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         box = fc.write_case(Path(tmp), "mesh.stl", fc.seed_files()["mesh.stl"])
         fc.run_library("mesh.stl", box, plan=True)
+    page = os.sysconf("SC_PAGE_SIZE")
+
+    def rss() -> int:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * page
+
+    high = [0]
+
+    def sample() -> None:  # the resident set every 5 ms: the peak of each case
+        while True:
+            high[0] = max(high[0], rss())
+            time.sleep(0.005)
+
+    threading.Thread(target=sample, daemon=True).start()
     print(json.dumps({"ready": True}), flush=True)
     for line in sys.stdin:
         fmt, path, plan = line.rstrip("\n").split("\t")
-        tracemalloc.start()
+        base = high[0] = rss()
         t0 = time.perf_counter()
         try:
             outcome, detail = fc.run_library(fmt, Path(path), plan=plan == "1")
         except MemoryError as exc:
             outcome, detail = "oom", str(exc)[:200]
         dt = time.perf_counter() - t0
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
+        peak = max(high[0], rss()) - base
         print(json.dumps({"outcome": outcome, "detail": detail[:300], "s": dt, "peak": peak}),
               flush=True)
 
@@ -117,9 +130,9 @@ def cli_cases(folder: Path, corpus: list[tuple[str, bytes]], n: int) -> list[tup
     for i, (fmt, data) in enumerate(corpus[:n]):
         path = fc.write_case(folder / f"cli{i}", fmt, data)
         if fmt.startswith(("mesh", "cloud")):
-            args = ["plan", str(path), "--gripper", "groove-r10"]
+            args = ["plan", str(path), "--gripper", "groove-r10", "--samples", "2"]
         elif fmt in ("urdf", "gripper.toml"):
-            args = ["plan", str(box), "--gripper", str(path)]
+            args = ["plan", str(box), "--gripper", str(path), "--samples", "2"]
         elif fmt == "settings.toml":
             args = ["plan", str(box), "--gripper", "groove-r10", "--config", str(path)]
         else:
@@ -202,7 +215,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--worker", action="store_true")
     ap.add_argument("--per-format", type=int, default=90)
-    ap.add_argument("--plan-every", type=int, default=6, help="plan on every n-th loadable")
+    ap.add_argument("--plan-every", type=int, default=6, help="plan on every n-th object file")
     ap.add_argument("--cli", type=int, default=160)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--timeout", type=float, default=60.0)
@@ -217,9 +230,13 @@ def main() -> None:
     w = Worker()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        objects = 0
         for i, (fmt, data) in enumerate(corpus):
             path = fc.write_case(folder / f"lib{i}", fmt, data)
-            plan = fmt.startswith(("mesh", "cloud")) and i % args.plan_every == 0
+            plan = False
+            if fmt.startswith(("mesh", "cloud")):  # every n-th object file of any format
+                objects += 1
+                plan = objects % args.plan_every == 0
             r = w.run(fmt, path, plan, args.timeout)
             r.update(fmt=fmt, case=i, plan=plan)
             results.append(r)
@@ -274,8 +291,8 @@ def main() -> None:
 
 `python benchmarks/bench_fuzz.py --per-format {args.per_format} --cli {args.cli} \
 --seed {args.seed}`:
-{len(results)} malformed library inputs (every {args.plan_every}th loadable mesh or cloud also
-planned on, 2 samples) and {len(cli)} command lines (corpus files, bad output paths and
+{len(results)} malformed library inputs (every {args.plan_every}th mesh or cloud file also
+planned on if it loads, 2 samples) and {len(cli)} command lines (corpus files, bad output paths and
 options), {summary['wall_s'] / 60:.0f} min wall time; load average
 {load0[0]:.1f} at the start, {summary['load_end'][0]:.1f} at the end (2 cores, shared).
 
@@ -283,7 +300,7 @@ options), {summary['wall_s'] / 60:.0f} min wall time; load average
 |---|---|
 | crashes (exceptions other than isfgrasp's) | {summary['crashes']} |
 | hangs (no answer in {args.timeout:g} s; CLI 180 s) | {summary['hangs']} |
-| out of memory (MemoryError, killed, or traced peak > 1 GiB) | {summary['ooms']} |
+| out of memory (MemoryError, killed, or resident memory + 1 GiB) | {summary['ooms']} |
 | bad inputs rejected in more than {SLOW_REJECT_S:g} s | {len(slow)} |
 | command-line tracebacks | {tracebacks} |
 | command-line exit codes other than 0/2, or errors not one last line | {
@@ -291,7 +308,7 @@ options), {summary['wall_s'] / 60:.0f} min wall time; load average
 | outputs changed (or temporary files left) by a failed run | {clobbered} |
 
 Rejections: median {summary['median_reject_s'] * 1e3:.0f} ms, slowest
-{summary['max_reject_s']:.2f} s; largest traced allocation peak of any case
+{summary['max_reject_s']:.2f} s; largest growth of resident memory in any case
 {summary['max_peak_mib']:.0f} MiB. Library outcomes {dict(lib)}; command lines
 {dict(cli_count)} (ok = exit 0, error = exit 2 with one line).
 
