@@ -245,14 +245,26 @@ def main() -> None:
                 print(f"library case {i} {fmt}: {r['outcome']} {r['s']:.1f}s {r['detail']}",
                       flush=True)
         w.close()
+        cli: list[dict[str, object]] = []
+        write_results(results, cli, args, t_start, load0, planned=0)
         cli_corpus = fc.corpus(args.seed + 1, max(1, args.cli // len(fc.FORMATS) + 1))
-        cli = []
-        for fmt, cargs in cli_cases(folder, cli_corpus, args.cli):
+        cases = cli_cases(folder, cli_corpus, args.cli)
+        cases = cases[args.cli:] + cases[:args.cli]  # bad output paths and options first
+        for fmt, cargs in cases:
             r = run_cli(cargs, folder, 180.0)
             r["fmt"] = fmt
             cli.append(r)
             if r["outcome"] in ("bad", "hang"):
                 print(f"cli {fmt} {cargs[:4]}: {r}", flush=True)
+            write_results(results, cli, args, t_start, load0, planned=len(cases))
+
+
+def write_results(results: list[dict[str, object]], cli: list[dict[str, object]],
+                  args: argparse.Namespace, t_start: float, load0: tuple[float, ...],
+                  planned: int) -> None:
+    """Write fuzz.json and fuzz.md (after the library part and after every command line, so
+    an interrupted run keeps its figures)."""
+
     lib = Counter(str(r["outcome"]) for r in results)
     slow = [r for r in results if r["outcome"] == "error" and float(r["s"]) > SLOW_REJECT_S]
     big = [r for r in results if int(r["peak"]) > PEAK_LIMIT]  # type: ignore[call-overload]
@@ -287,13 +299,14 @@ def main() -> None:
                                                     and r["outcome"] == o))
                                              for o in ("ok", "error", "crash", "hang", "oom"))
                     + " |" for f in fc.FORMATS)
+    done = "" if len(cli) >= planned else f" (of {planned} planned; the run was stopped)"
     md = f"""# Fuzz run (benchmarks/bench_fuzz.py)
 
 `python benchmarks/bench_fuzz.py --per-format {args.per_format} --cli {args.cli} \
 --seed {args.seed}`:
 {len(results)} malformed library inputs (every {args.plan_every}th mesh or cloud file also
 planned on if it loads, 2 samples) and {len(cli)} command lines (corpus files, bad output paths and
-options), {summary['wall_s'] / 60:.0f} min wall time; load average
+options){done}, {summary['wall_s'] / 60:.0f} min wall time; load average
 {load0[0]:.1f} at the start, {summary['load_end'][0]:.1f} at the end (2 cores, shared).
 
 | figure | count (target 0) |
@@ -317,7 +330,7 @@ Rejections: median {summary['median_reject_s'] * 1e3:.0f} ms, slowest
 {per}
 """
     (out / "fuzz.md").write_text(md)
-    print(md)
+
 
 
 if __name__ == "__main__":
