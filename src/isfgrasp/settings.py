@@ -59,6 +59,10 @@ PLAN_FIELDS: dict[str, Range] = {
     "object_mass": ("float?", 0.0, 1e6, False),
     "contact_distance": ("float", 0.0, 0.05, False),
     "rank_by": (("hold", "fit"), 0, 0, True),
+    "score_truncation": ("float", 0.0, 0.05, False),
+    "axis_starts": ("float", 0.0, 1.0, True),
+    "local_starts": ("float", 0.0, 1.0, True),
+    "refit": ("bool", 0, 0, True),
 }
 FIT_FIELDS: dict[str, Range] = {
     "alpha": ("float", 0.0, 1e6, True),
@@ -82,6 +86,8 @@ def _real(v: Any) -> bool:
 def _describe(kind: Any, lo: float, hi: float, closed: bool) -> str:
     if isinstance(kind, tuple):
         return "one of " + ", ".join(repr(k) for k in kind)
+    if kind == "bool":
+        return "true or false"
     what = {"int": "an integer", "float": "a number", "float?": "a number or none",
             "point?": "three numbers [x, y, z] or none"}[kind]
     return f"{what} in {'[' if closed else '('}{lo:g}, {hi:g}]"
@@ -95,6 +101,8 @@ def check_fields(obj: object, fields: Mapping[str, Range], owner: str, *,
         v = getattr(obj, name)
         if isinstance(kind, tuple):
             ok = isinstance(v, str) and v in kind
+        elif kind == "bool":
+            ok = isinstance(v, bool)
         elif kind == "int":
             ok = isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
         elif kind == "point?":

@@ -1,4 +1,4 @@
-"""Simulate the grasps of a grasps file (``isfgrasp.grasps/1``) and collect a report."""
+"""Simulate the grasps of a grasps file (``isfgrasp.grasps/1`` or ``/2``) and collect a report."""
 
 from __future__ import annotations
 
@@ -233,7 +233,7 @@ def simulate_grasps(
     Parameters
     ----------
     grasps : path or dict
-        A grasps file (``isfgrasp.grasps/1``) or its parsed document.
+        A grasps file (``isfgrasp.grasps/1`` or ``/2``) or its parsed document.
     object_path, scale : optional
         The object mesh and its file-to-metres factor; default: those recorded in the
         grasps file.
