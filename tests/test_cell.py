@@ -174,7 +174,7 @@ def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> Non
                  "--table", "auto", "--samples", "10", "-o", str(out)])
     assert code == 0
     doc = json.loads(out.read_text())
-    assert doc["format"] == "isfgrasp.grasps/1"
+    assert doc["format"] == "isfgrasp.grasps/2"
     jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
     assert np.allclose(doc["scene"]["table"], TABLE, atol=1e-3)
     assert len(doc["scene"]["segments"]) == 1

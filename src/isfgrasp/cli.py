@@ -1,4 +1,5 @@
-"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick | view``.
+"""Command line: ``isfgrasp plan | demo | grippers | simulate | pick | view | batch | report |
+design``.
 
 Thin commands over the library; ``main(argv)`` returns the exit code: 0 success, 2 bad
 input (one line naming the file, the field and the fix), 1 an unexpected failure (one line,
@@ -34,14 +35,22 @@ DEMO_GRIPPER = "groove-r10"
 
 def resolve_gripper(spec: str) -> tuple[Gripper, str | None]:
     """A ``*.gripper.toml`` path or a built-in name -> (gripper, built-in name or None)."""
-    from .builtin import builtin_gripper_path, builtin_names
     from .gripper import load_gripper
+
+    path = resolve_gripper_path(spec)
+    return load_gripper(path), None if path == Path(spec) else spec
+
+
+def resolve_gripper_path(spec: str) -> Path:
+    """A ``*.gripper.toml`` path or a built-in name -> the ``*.gripper.toml`` path (a
+    built-in's package is generated into the cache once)."""
+    from .builtin import builtin_gripper_path, builtin_names
 
     p = Path(spec)
     if p.suffix == ".toml" or is_file(p):
-        return load_gripper(p), None
+        return p
     if spec in builtin_names():
-        return load_gripper(builtin_gripper_path(spec)), spec
+        return builtin_gripper_path(spec)
     raise InputError(f"no gripper file '{spec}' and no built-in gripper of that name",
                      field="--gripper",
                      fix=f"give a *.gripper.toml path or one of: {', '.join(builtin_names())}")
@@ -88,7 +97,9 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
         b = doc["grasps"][0]
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
         hold = b.get("hold_force_n")
-        print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
+        opening = (f"width {b['width'] * 1e3:.1f} mm" if b.get("width") is not None else
+                   f"aperture {b['aperture'] * 1e3:.1f} mm")
+        print(f"best: fit error {b['fit_error_mm']:.2f} mm, {opening}, "
               f"coverage {cov}"
               + (f", needs {hold:.3g} N per finger to hold {s['object_mass_kg'] * 1e3:.0f} g"
                  if hold is not None else ""))
@@ -163,8 +174,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--density", type=float,
                        help=f"part density, kg/m^3 (default {d.density:g})")
         p.add_argument("--rank-by", choices=["hold", "fit"],
-                       help="order: least holding force first, or least fit error first "
-                            f"(the paper's) (default {d.rank_by})")
+                       help="order: least holding force first, or least contact score "
+                            f"first (default {d.rank_by})")
         p.add_argument("--include-colliding", action="store_true", default=None,
                        help="also list colliding / non-executable samples, after the others")
         _verbosity(p, False)
@@ -232,6 +243,9 @@ def _parser() -> argparse.ArgumentParser:
         if name == "pick":
             _verbosity(parser, False)
 
+    from .batch_cli import add_batch_commands
+
+    add_batch_commands(sub)
     for parser in (ap, *sub.choices.values()):
         accept_negative_numbers(parser)
     return ap
@@ -328,6 +342,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from .sim.cli import pick_command
 
         return pick_command(args)
+    if args.command in ("batch", "report", "design"):
+        from .batch_cli import run_batch_command
+
+        return run_batch_command(args)
     if args.command == "view":
         from .viewer import write_viewer
 
