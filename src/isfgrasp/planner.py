@@ -461,10 +461,12 @@ class Planner:
         centre0 = g.contact_center(q0)
         records: list[Grasp] = []
         rng_s = np.random.default_rng([cfg.seed, 1])  # the paper's draws stay as they were
-        patch = patch_axis(g, q0)
+        searching = cfg.axis_starts > 0 or cfg.local_starts > 0
+        patch = patch_axis(g, q0) if searching else None
         closing = g.closing_axis(q0) if patch is not None else None
         radius = 0.5 * max(g.width(g.lower), g.width(g.upper)) + 0.005
-        axes = [local_axes(scene.prepared.points, c, radius) for c in scene.centres]
+        axes = ([local_axes(scene.prepared.points, c, radius) for c in scene.centres]
+                if patch is not None else [])
         best: dict[int, Grasp] = {}
         for i in range(cfg.samples):
             k = sampler.choose()
