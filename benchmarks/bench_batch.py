@@ -127,7 +127,7 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
         p.write_bytes(header + data[80:])
         parts.append(p)
     store = tmp / "resume.sqlite"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with Store(store) as st:
         # as the batch that finished them did: digests computed (and cached) once
         tasks = make_tasks(parts, ["groove-r10"], settings, st.part_digests(parts, part_digest))
@@ -135,7 +135,7 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
         for t in tasks:
             st.write_pair(dataclasses.replace(rec, key=t.key, part_path=t.part_path))
         write_s = st.write_s
-    fill_s = time.perf_counter() - t0
+    fill_s, fill_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     times, cpu = [], []
     for _ in range(3):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -154,7 +154,8 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
     return {"finished_pairs": n, "grasps_stored": grasps, "resume_s": statistics.median(times),
             "resume_runs_s": times, "resume_cpu_s": statistics.median(cpu), "load": load(),
             "digests_s": digest_s, "query_s": query_s,
-            "write_per_pair_s": write_s / n, "fill_s": fill_s, "part_bytes": len(data)}
+            "write_per_pair_s": write_s / n, "fill_s": fill_s, "fill_cpu_s": fill_cpu_s,
+            "part_bytes": len(data)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         runs, sim = raw["runs"], raw.get("simulate_run")
         resume = raw.get("resume") or resume_overhead(parts[0], tmp, settings)
         print(json.dumps(resume))
-        sched = scheduler_overhead()
+        sched = raw.get("scheduler") or scheduler_overhead()
         print(json.dumps(sched))
         return _write(args.out, parts, settings, runs, sim, resume, sched, interrupted=True)
     partial = args.out / "batch.partial.json"
