@@ -250,7 +250,7 @@ def summarize(doc: dict) -> dict:
     # a dedicated core spends a pair's CPU seconds in wall time (one thread per worker)
     worker_s = one["cpu_per_pair_s"]
     sim_s = sim["cpu_per_pair_s"] if sim else None
-    serial = resume["write_per_pair_s"] + sched["per_task_s"]
+    serial = resume["write_per_pair_s"] + (sched.get("per_task_s") or 0.0)
     per_hour = 100 * 3600 / worker_s
     return {"pairs_per_min_1": one["pairs_per_min"], "pairs_per_min_2": two["pairs_per_min"],
             "speedup_2_over_1": two["pairs_per_min"] / one["pairs_per_min"],
@@ -277,7 +277,7 @@ def markdown(doc: dict) -> str:
         f"{len(doc['grippers'])} grippers "
         f"({', '.join(doc['grippers'])}) = {doc['runs'][0]['pairs']} pairs per run, "
         f"{doc['settings']['samples']} samples, seed 0; {doc['machine']['cpus']}-core machine "
-        "shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
+        f"shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
         "before and after each run below). "
         "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
         "started before timing.",
@@ -325,9 +325,12 @@ def markdown(doc: dict) -> str:
         + (f", {s['cluster_100_pairs_per_hour_sim']:.0f} pairs/h with simulation"
            if s["cluster_100_pairs_per_hour_sim"] else "")
         + f". Serial per pair: the client's store write {1e3 * r['write_per_pair_s']:.2f} ms "
-        f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
-        f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']}), a cap of "
-        f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h; at 100 workers the client is busy "
+        + (f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
+           f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']})"
+           if doc["scheduler"].get("per_task_s") else
+           "(the scheduler's round trip was not measured: run interrupted)")
+        + ", a cap of "
+        + f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h; at 100 workers the client is busy "
         f"{100 * s['client_busy_at_100_workers']:.1f} % of the time.",
     ]
     return "\n".join(lines)
