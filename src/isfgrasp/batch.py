@@ -295,7 +295,9 @@ def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float],
         rows.append(GraspRow(
             rank=e["rank"], executable=e["executable"], collision_free=e["collision_free"],
             fit_error_mm=e["fit_error_mm"], coverage_min=min(cov.values()),
-            hold_force_n=e["hold_force_n"], width_m=e["width"], pose=e["pose"],
+            hold_force_n=e["hold_force_n"],
+            # hands without a jaw width (not two fingers) store their aperture
+            width_m=e["width"] if e.get("width") is not None else e["aperture"], pose=e["pose"],
             joints=e["joints"], coverage=cov,
             sim_success=None if r is None else bool(r.success),
             sim_margin_n=None if r is None else r.force_margin_n,

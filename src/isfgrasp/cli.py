@@ -93,7 +93,9 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
         b = doc["grasps"][0]
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
         hold = b.get("hold_force_n")
-        print(f"best: fit error {b['fit_error_mm']:.2f} mm, width {b['width'] * 1e3:.1f} mm, "
+        opening = (f"width {b['width'] * 1e3:.1f} mm" if b.get("width") is not None else
+                   f"aperture {b['aperture'] * 1e3:.1f} mm")
+        print(f"best: fit error {b['fit_error_mm']:.2f} mm, {opening}, "
               f"coverage {cov}"
               + (f", needs {hold:.3g} N per finger to hold {s['object_mass_kg'] * 1e3:.0f} g"
                  if hold is not None else ""))
@@ -134,8 +136,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--density", type=float, default=d.density,
                        help=f"part density, kg/m^3 (default {d.density:g})")
         p.add_argument("--rank-by", choices=["hold", "fit"], default=d.rank_by,
-                       help="order: least holding force first, or least fit error first "
-                            f"(the paper's) (default {d.rank_by})")
+                       help="order: least holding force first, or least contact score "
+                            f"first (default {d.rank_by})")
         p.add_argument("--include-colliding", action="store_true",
                        help="also list colliding / non-executable samples, after the others")
 
