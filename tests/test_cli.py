@@ -33,7 +33,7 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
                  "--samples", "20", "-o", str(out), "--image", str(png)])
     assert code == 0
     doc = read_grasps(out)
-    assert doc["format"] == "isfgrasp.grasps/1"
+    assert doc["format"] == "isfgrasp.grasps/2"
     jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
     assert doc["object"]["scale"] == 0.001
     assert doc["gripper"]["builtin"] == "groove-r10"
@@ -51,9 +51,9 @@ def test_plan_writes_grasps_file_and_picture(tmp_path: Path, part: Path,
     assert abs(g["width"] - 2 * g["joints"]["finger_joint"]) < 1e-6
     # metres in the file: the capsule is 18 mm thick, so the jaw is about that wide
     assert 0.012 < g["width"] < 0.026
-    # ranked: fingers covering the preferred fraction first, then by fit error
+    # ranked: fingers covering the preferred fraction first, then by contact score
     pref = doc["config"]["preferred_coverage"]
-    keys = [(min(e["coverage"].values()) < pref, e["fit_error_mm"]) for e in doc["grasps"]]
+    keys = [(min(e["coverage"].values()) < pref, e["contact_score_mm"]) for e in doc["grasps"]]
     assert keys == sorted(keys)
     assert all(e["hold_force_n"] is not None and e["hold_force_n"] <= 0.5 *
                doc["config"]["grip_force_n"] for e in doc["grasps"] if e["executable"])
@@ -109,3 +109,17 @@ def test_read_grasps_rejects_other_formats(tmp_path: Path) -> None:
 
     with pytest.raises(GraspFileError, match="format"):
         read_grasps(p)
+
+
+def test_files_are_written_with_the_mode_open_would_give(tmp_path: Path) -> None:
+    import os
+
+    from isfgrasp.io import atomic_write_text
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    p = atomic_write_text(tmp_path / "a.json", "{}")
+    assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+    p.chmod(0o600)
+    atomic_write_text(p, "{}")  # replacing a file keeps its mode
+    assert p.stat().st_mode & 0o777 == 0o600

@@ -227,6 +227,7 @@ def run_pair(task: PairTask) -> PairRecord:
     timing: dict[str, float] = {}
     summary: dict[str, Any] = {}
     gripper_name = Path(task.gripper_spec).name.removesuffix(".gripper.toml")
+    cpu0 = time.process_time()
     try:
         t0 = time.perf_counter()
         gripper, cached = _cached_gripper(task)
@@ -234,6 +235,7 @@ def run_pair(task: PairTask) -> PairRecord:
         summary["gripper_cached"] = cached
         timing["gripper_s"] = 0.0 if cached else time.perf_counter() - t0
         grasps = _plan_pair(task, gripper, timing, summary)
+        timing["cpu_s"] = time.process_time() - cpu0
         return PairRecord(gripper=gripper_name, status="ok", summary=summary, timing=timing,
                           grasps=grasps, **base)
     except (IsfgraspError, OSError) as e:
@@ -293,7 +295,9 @@ def _plan_pair(task: PairTask, gripper: Gripper, timing: dict[str, float],
         rows.append(GraspRow(
             rank=e["rank"], executable=e["executable"], collision_free=e["collision_free"],
             fit_error_mm=e["fit_error_mm"], coverage_min=min(cov.values()),
-            hold_force_n=e["hold_force_n"], width_m=e["width"], pose=e["pose"],
+            hold_force_n=e["hold_force_n"],
+            # hands without a jaw width (not two fingers) store their aperture
+            width_m=e["width"] if e.get("width") is not None else e["aperture"], pose=e["pose"],
             joints=e["joints"], coverage=cov,
             sim_success=None if r is None else bool(r.success),
             sim_margin_n=None if r is None else r.force_margin_n,

@@ -174,7 +174,8 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
     if doc["grasps"]:
         b = doc["grasps"][0]
         print(f"best: part {b['segment']}, fit error {b['fit_error_mm']:.2f} mm, "
-              f"width {b['width'] * 1e3:.1f} mm"
+              + (f"width {b['width'] * 1e3:.1f} mm" if b.get("width") is not None else
+                 f"aperture {b['aperture'] * 1e3:.1f} mm")
               + (", enters unseen space (" + ", ".join(b["unseen_links"]) + ")"
                  if b["in_unseen"] else ", all in seen free space"))
     else:

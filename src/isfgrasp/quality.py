@@ -25,10 +25,12 @@ if TYPE_CHECKING:
     from .gripper import Gripper
 
 __all__ = ["SettleResult", "settle", "coverage", "contact_summary", "SurfaceDistance",
+           "FingerContact", "finger_contacts_report",
            "fit_statistics",
            "FitStatistics"]
 
 Array = NDArray[np.float64]
+REVOLUTE_LEVER = 0.02  # metres per radian of a revolute finger joint, for step sizes
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +45,7 @@ class SettleResult:
 
 
 def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: float = 0.00025,
-           iterations: int = 10, tolerance: float = 1e-4, max_step: float = 0.002) -> SettleResult:
+           iterations: int = 10, tolerance: float = 2e-5, max_step: float = 0.002) -> SettleResult:
     """Open/close the fingers and shift the palm so every finger link sits ``clearance``
     off the object (see module docstring).
 
@@ -63,11 +65,13 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     q = np.array(q, dtype=np.float64)
     k = len(q)
     slot = [int(np.flatnonzero(geo.links == f.link_index)[0]) for f in g.fingers]
-    scale = np.ones(k)  # revolute joints (radians) act through a lever of about 2 cm
+    # The unknowns are metres: a revolute joint (radians) acts through a lever of about
+    # 2 cm, so its unknown is 0.02 dq and dq = unknown * scale with scale = 1 / 0.02.
+    scale = np.ones(k)
     for j in range(k):
         entries = np.flatnonzero(g.table.actuated == j)
         if len(entries) and np.any(g.table.types[entries] == 2):
-            scale[j] = 0.02
+            scale[j] = 1.0 / REVOLUTE_LEVER
     lower, upper = g.table.lower, g.table.upper
     if len(g.fingers) == 2:
         basis = (T[:3, :3] @ g.closing_axis(q))[:, None]
@@ -78,10 +82,14 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
                      for f in g.fingers]
     near = collider.points_near(T, q, margin=0.01)
+    near_at = T[:3, 3].copy()
     active = np.zeros(len(geo.links), dtype=np.bool_)
     active[slot] = True
     best_worst = np.inf
     for it in range(iterations + 1):  # the last round only measures the returned pose
+        if np.linalg.norm(T[:3, 3] - near_at) > 0.005:  # moved far: gather points again
+            near = collider.points_near(T, q, margin=0.01)
+            near_at = T[:3, 3].copy()
         vals, args = collider.object_in_links(T, q, points=near, active=active)
         poses = g.table.link_poses(q)
         rows, rhs = [], []
@@ -171,6 +179,39 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
             normals.append(np.zeros(3))
     opposition = float(np.linalg.norm(np.sum(normals, axis=0)) / max(1, len(normals)))
     return np.array(cov), opposition
+
+
+@dataclass(frozen=True)
+class FingerContact:
+    """What one finger touches at a grasp (object frame).
+
+    ``coverage``: fraction of its patch samples within the distance of the surface;
+    ``centroid`` (3,) mean of those samples, metres, and ``normal`` (3,) the unit mean of
+    their patch normals (out of the finger, into the part), both None when none is
+    within; ``gap`` the least distance of a patch sample to the surface, metres."""
+
+    link: str
+    coverage: float
+    centroid: Array | None
+    normal: Array | None
+    gap: float
+
+
+def finger_contacts_report(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array,
+                           q: Array, *, distance: float = 0.0015) -> list[FingerContact]:
+    """Per finger, its :class:`FingerContact` at the pose and joints."""
+    out = []
+    for f, (pts, nrm) in zip(gripper.fingers, gripper.finger_points(q), strict=True):
+        world = transform_points(gripper2object, pts)
+        d = surface(world)
+        on = d <= distance
+        centroid = normal = None
+        if on.any():
+            centroid = world[on].mean(axis=0)
+            n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
+            normal = n / (np.linalg.norm(n) + 1e-300)
+        out.append(FingerContact(f.link, float(np.mean(on)), centroid, normal, float(d.min())))
+    return out
 
 
 @dataclass(frozen=True)
