@@ -127,7 +127,7 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
         p.write_bytes(header + data[80:])
         parts.append(p)
     store = tmp / "resume.sqlite"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with Store(store) as st:
         # as the batch that finished them did: digests computed (and cached) once
         tasks = make_tasks(parts, ["groove-r10"], settings, st.part_digests(parts, part_digest))
@@ -135,7 +135,7 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
         for t in tasks:
             st.write_pair(dataclasses.replace(rec, key=t.key, part_path=t.part_path))
         write_s = st.write_s
-    fill_s = time.perf_counter() - t0
+    fill_s, fill_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     times, cpu = [], []
     for _ in range(3):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -154,7 +154,8 @@ def resume_overhead(part: Path, tmp: Path, settings: BatchSettings, n: int = 100
     return {"finished_pairs": n, "grasps_stored": grasps, "resume_s": statistics.median(times),
             "resume_runs_s": times, "resume_cpu_s": statistics.median(cpu), "load": load(),
             "digests_s": digest_s, "query_s": query_s,
-            "write_per_pair_s": write_s / n, "fill_s": fill_s, "part_bytes": len(data)}
+            "write_per_pair_s": write_s / n, "fill_s": fill_s, "fill_cpu_s": fill_cpu_s,
+            "part_bytes": len(data)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim-parts", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--from-json", type=Path, help="only re-render batch.md from this json")
+    ap.add_argument("--finish", type=Path, help="take the runs of this batch.partial.json "
+                    "(an interrupted run) and measure only resume and scheduler overheads")
     args = ap.parse_args(argv)
     if args.from_json:
         doc = json.loads(args.from_json.read_text())
@@ -177,33 +180,56 @@ def main(argv: list[str] | None = None) -> int:
     settings = BatchSettings(samples=args.samples, seed=0)
     tmp = Path(tempfile.mkdtemp(prefix="bench-batch-"))
     parts = scaled_parts(args.shared, tmp)[:args.parts]
-    runs = []
+    runs: list[dict] = []
+    if args.finish:
+        raw = json.loads(args.finish.read_text())
+        runs, sim = raw["runs"], raw.get("simulate_run")
+        resume = raw.get("resume") or resume_overhead(parts[0], tmp, settings)
+        print(json.dumps(resume))
+        sched = raw.get("scheduler") or scheduler_overhead()
+        print(json.dumps(sched))
+        return _write(args.out, parts, settings, runs, sim, resume, sched, interrupted=True)
+    partial = args.out / "batch.partial.json"
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    def keep(**raw: object) -> None:  # what is measured so far survives an interrupted run
+        partial.write_text(json.dumps({"runs": runs, **raw}, indent=1) + "\n")
+
     # warm-up: numba caches and the grippers' link grids on disk (not timed)
     run_batch(parts[:1], GRIPPERS, tmp / "warm.sqlite", BatchSettings(samples=2), workers=1)
     for r in range(args.rounds):
         for w in (1, 2):
             res = timed_run(parts, w, settings, tmp / f"run{r}-{w}.sqlite")
             runs.append(res)
+            keep()
             print(json.dumps(res))
     sim = None
     if args.sim_parts:
         sim_settings = BatchSettings(samples=args.samples, seed=0, simulate=True, sim_top=1)
         sim = timed_run(parts[:args.sim_parts], 2, sim_settings, tmp / "sim.sqlite")
+        keep(simulate_run=sim)
         print(json.dumps(sim))
     resume = resume_overhead(parts[0], tmp, settings)
+    keep(simulate_run=sim, resume=resume)
     print(json.dumps(resume))
     sched = scheduler_overhead()
     print(json.dumps(sched))
 
+    partial.unlink(missing_ok=True)
+    return _write(args.out, parts, settings, runs, sim, resume, sched)
+
+
+def _write(out: Path, parts: list[Path], settings: BatchSettings, runs: list[dict],
+           sim: dict | None, resume: dict, sched: dict, interrupted: bool = False) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "platform": platform.platform()},
            "parts": len(parts), "grippers": GRIPPERS, "settings": settings.as_dict(),
            "nice": os.nice(0), "runs": runs, "simulate_run": sim, "resume": resume,
-           "scheduler": sched}
+           "scheduler": sched, "finished_from_partial": interrupted}
     doc["summary"] = summarize(doc)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
-    (args.out / "batch.md").write_text(markdown(doc) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "batch.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "batch.md").write_text(markdown(doc) + "\n")
     print(markdown(doc))
     return 0
 
@@ -224,7 +250,7 @@ def summarize(doc: dict) -> dict:
     # a dedicated core spends a pair's CPU seconds in wall time (one thread per worker)
     worker_s = one["cpu_per_pair_s"]
     sim_s = sim["cpu_per_pair_s"] if sim else None
-    serial = resume["write_per_pair_s"] + sched["per_task_s"]
+    serial = resume["write_per_pair_s"] + (sched.get("per_task_s") or 0.0)
     per_hour = 100 * 3600 / worker_s
     return {"pairs_per_min_1": one["pairs_per_min"], "pairs_per_min_2": two["pairs_per_min"],
             "speedup_2_over_1": two["pairs_per_min"] / one["pairs_per_min"],
@@ -251,7 +277,7 @@ def markdown(doc: dict) -> str:
         f"{len(doc['grippers'])} grippers "
         f"({', '.join(doc['grippers'])}) = {doc['runs'][0]['pairs']} pairs per run, "
         f"{doc['settings']['samples']} samples, seed 0; {doc['machine']['cpus']}-core machine "
-        "shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
+        f"shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
         "before and after each run below). "
         "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
         "started before timing.",
@@ -282,7 +308,9 @@ def markdown(doc: dict) -> str:
            f"{doc['simulate_run']['pairs']} pairs, 2 workers) simulate "
            f"{doc['simulate_run']['per_pair_s']['simulate']:.1f} s wall, "
            f"{s['simulate_cpu_per_pair_s']:.1f} s CPU per pair in all"
-           if s["simulate_cpu_per_pair_s"] is not None else "") + ".",
+           if s["simulate_cpu_per_pair_s"] is not None else
+           "; the simulation run was not measured (run interrupted, finished with --finish)"
+           if doc.get("finished_from_partial") else "") + ".",
         f"- Store writes: at most {100 * s['max_store_write_share']:.2f} % of a run "
         f"(target <= 5 %); {1e3 * r['write_per_pair_s']:.2f} ms per pair with "
         f"{r['grasps_stored'] // r['finished_pairs']} grasps.",
@@ -297,9 +325,12 @@ def markdown(doc: dict) -> str:
         + (f", {s['cluster_100_pairs_per_hour_sim']:.0f} pairs/h with simulation"
            if s["cluster_100_pairs_per_hour_sim"] else "")
         + f". Serial per pair: the client's store write {1e3 * r['write_per_pair_s']:.2f} ms "
-        f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
-        f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']}), a cap of "
-        f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h; at 100 workers the client is busy "
+        + (f"and the scheduler's round trip {1e3 * doc['scheduler']['per_task_s']:.2f} ms "
+           f"({doc['scheduler']['tasks']} no-op tasks, load {doc['scheduler']['load']})"
+           if doc["scheduler"].get("per_task_s") else
+           "(the scheduler's round trip was not measured: run interrupted)")
+        + ", a cap of "
+        + f"{s['serial_limit_pairs_per_hour']:.0f} pairs/h; at 100 workers the client is busy "
         f"{100 * s['client_busy_at_100_workers']:.1f} % of the time.",
     ]
     return "\n".join(lines)

@@ -12,11 +12,14 @@ import json
 import re
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .planner import PlanConfig
 
 NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
 
@@ -96,24 +99,22 @@ def _pose(path: Path) -> np.ndarray:
     return check_pose(arr, "camera pose", path)
 
 
-def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any]) -> int:
+def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConfig) -> int:
     """``isfgrasp plan`` for the cell (see the module docstring)."""
     from .cell import CellConfig, cell_document, plan_cell, plan_on_table
     from .cli import resolve_gripper
     from .io import write_grasps
     from .objects import MESH_SUFFIXES, _resolve_scale, load_object
     from .planner import PlanConfig
+    from .validate import check_outputs
     from .views import load_view
 
     t0 = time.perf_counter()
     files: list[Path] = list(args.object)
-    for out in (args.output, args.image):
-        if out is not None and Path(out).is_dir():
-            raise InputError("is a directory", path=out, field="-o/--image",
-                             fix="give a file name")
+    check_outputs(**{"-o": args.output, "--image": args.image})  # before any work
     gripper, builtin = resolve_gripper(args.gripper)
-    plan_cfg = PlanConfig(samples=args.samples, clusters=args.clusters, seed=args.seed,
-                          **overrides)
+    plan_cfg = overrides if isinstance(overrides, PlanConfig) else PlanConfig(
+        samples=args.samples, clusters=args.clusters, seed=args.seed, **overrides)
     kw: dict[str, Any] = {"plan": plan_cfg}
     if args.approach is not None:
         kw["approach"] = tuple(args.approach)
