@@ -371,7 +371,8 @@ def add_hand(sections: dict[str, ET.Element], gripper: Gripper, cfg: SimConfig,
                 joint_names.append(jname)
                 joint_entry.append(e)
         bodies.append(body)
-        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density))
+        _inertial(body, *mass_properties(gripper.link_meshes.get(link), cfg.link_density,
+                                         quiet=True))
         if decs is not None:
             if link in decs:
                 add_mesh_geoms(asset, body, f"hand{i}", decs[link], None, "hand")
