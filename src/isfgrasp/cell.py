@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
 
 from .errors import InputError, ObjectFormatError
+from .frames import exp_so3
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .objects import ObjectData, PreparedObject, prepare_object
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
@@ -284,10 +285,7 @@ def _rotation_between(a: Array, b: Array) -> Array:
             p = np.cross(a, [0.0, 1.0, 0.0])
         p /= np.linalg.norm(p)
         return 2.0 * np.outer(p, p) - np.eye(3)
-    k = v / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    ang = np.arctan2(s, c)
-    return np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+    return exp_so3(v / s * np.arctan2(s, c))
 
 
 class CellConstraints:
@@ -336,11 +334,7 @@ class CellConstraints:
         roll = rng.random(n) * 2 * np.pi
         out = np.empty((n, 3, 3))
         for i in range(n):
-            R0 = _rotation_between(self.axis, dirs[i])
-            k = dirs[i]
-            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-            Rr = np.eye(3) + np.sin(roll[i]) * K + (1 - np.cos(roll[i])) * K @ K
-            out[i] = Rr @ R0
+            out[i] = exp_so3(dirs[i] * roll[i]) @ _rotation_between(self.axis, dirs[i])
         return out
 
     def place_start(self, gripper2object: Array, q: Array) -> Array:
