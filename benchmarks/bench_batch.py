@@ -277,7 +277,8 @@ def markdown(doc: dict) -> str:
         f"{len(doc['grippers'])} grippers "
         f"({', '.join(doc['grippers'])}) = {doc['runs'][0]['pairs']} pairs per run, "
         f"{doc['settings']['samples']} samples, seed 0; {doc['machine']['cpus']}-core machine "
-        f"shared with other jobs, benchmark at nice {doc.get('nice', 0)} (load average 1/5/15 min "
+        f"(its load: the table's last two columns), benchmark at nice {doc.get('nice', 0)} "
+        "(load average 1/5/15 min "
         "before and after each run below). "
         "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
         "started before timing.",
@@ -300,7 +301,8 @@ def markdown(doc: dict) -> str:
         f"{s['cpu_per_pair_s_2']:.2f} (2 workers) vs {s['cpu_per_pair_s_1']:.2f} (1): "
         f"per-CPU efficiency {s['cpu_efficiency_2_over_1']:.2f}, i.e. on two free cores "
         f"about {2 * s['cpu_efficiency_2_over_1']:.2f}x.",
-        f"- Per pair (1-worker runs, mean wall seconds on the loaded machine): gripper load "
+        f"- Per pair (1-worker runs, mean wall seconds; the load is in the table above): "
+        "gripper load "
         f"{c['gripper']:.3f} s (once per worker and gripper, then cached), prepare "
         f"{c['prepare']:.3f} s, plan {c['plan']:.3f} s; worker CPU per pair "
         f"{s['cpu_per_pair_s_1']:.2f} s"

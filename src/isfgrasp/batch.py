@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import os
 import re
 import sys
 import time
@@ -415,10 +416,14 @@ def _execute(todo: list[PairTask], *, scheduler: str | None, workers: int, clien
     try:
         by_key = {}
         futures = []
+        # the largest part files first (their pairs take longest): the last pairs to finish
+        # are then short ones and no worker idles long at the end of a run
+        sizes = {t.part_path: _file_size(t.part_path) for t in todo}
         for t in todo:
             k = "isfgrasp-pair-" + hashlib.sha256(
                 json.dumps(dataclasses.asdict(t.key), sort_keys=True).encode()).hexdigest()[:24]
-            f = client.submit(run_pair, t, key=k, pure=False, retries=1)
+            f = client.submit(run_pair, t, key=k, pure=False, retries=1,
+                              priority=sizes[t.part_path])
             by_key[f.key] = t
             futures.append(f)
         for f in as_completed(futures):
@@ -438,6 +443,15 @@ def _execute(todo: list[PairTask], *, scheduler: str | None, workers: int, clien
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _file_size(path: str | Path) -> int:
+    """Size of a part file in bytes (0 if it cannot be read: its pair fails on its worker
+    with the file's own error)."""
+    try:
+        return os.stat(path).st_size
+    except OSError:
+        return 0
 
 
 def progress_bar(total_hint: int | None = None) -> Any:

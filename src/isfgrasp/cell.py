@@ -38,6 +38,7 @@ from .frames import exp_so3
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .objects import ObjectData, PreparedObject, prepare_object
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
+from .table_seeds import antipodal_seeds, jaw_reach
 from .tabletop import (
     fit_plane,
     height,
@@ -96,6 +97,10 @@ class CellConfig:
     min_segment_points : int
     complete : bool
         Complete each part's hidden side by reflection (clouds).
+    seed_share : float
+        With a table and two fingers, the share of samples that start from an antipodal
+        seed of the sampled cluster (:mod:`isfgrasp.table_seeds`: the jaw across a local
+        feature, fingertips just above the table) instead of a random start in the cone.
     start_height : float or None, metres
         ISF starts with the hand's lowest point this far above ``table_clearance`` (None:
         at the sampled surface point, as without a table), moved down by at most
@@ -119,6 +124,7 @@ class CellConfig:
     start_height: float | None = None
     start_drop: float = 0.005
     complete: bool = True
+    seed_share: float = 0.75
 
     def validate(self) -> None:
         self.plan.validate()
@@ -131,6 +137,7 @@ class CellConfig:
             ("unseen_tolerance", self.unseen_tolerance >= 0),
             ("segment_distance", self.segment_distance > 0),
             ("min_segment_points", self.min_segment_points >= 1),
+            ("seed_share", 0 <= self.seed_share <= 1),
         ]
         for name, ok in checks:
             if not ok:
@@ -316,6 +323,9 @@ class CellConstraints:
         hulls = [np.asarray(gripper.link_meshes[n].convex_hull.vertices) for n in geo.names]
         self._verts = np.concatenate(hulls)
         self._vert_link = np.concatenate([np.full(len(h), i) for i, h in enumerate(hulls)])
+        self._reach = (jaw_reach(gripper, list(zip(geo.links.tolist(), hulls, strict=True)))
+                       if table is not None else None)
+        self._seeds: tuple[Scene, Array, Array, dict[int, list[int]]] | None = None
 
     # -- planner hooks
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array:
@@ -336,6 +346,32 @@ class CellConstraints:
         for i in range(n):
             out[i] = exp_so3(dirs[i] * roll[i]) @ _rotation_between(self.axis, dirs[i])
         return out
+
+    def start(self, scene: Scene, cluster: int, rng: np.random.Generator
+              ) -> tuple[Array, Array] | None:
+        """An antipodal seed (pose, joints) near the sampled cluster's centre, drawn with
+        probability ``seed_share`` (``None``: the planner's own start)."""
+        if self._reach is None or self.table is None or rng.random() >= self.config.seed_share:
+            return None
+        if self._seeds is None or self._seeds[0] is not scene:
+            pts, nrm = scene.prepared.points, scene.prepared.normals
+            poses, joints = antipodal_seeds(pts, nrm, self.table, self.gripper, self._reach,
+                                            np.random.default_rng([self.config.plan.seed, 2]),
+                                            clearance=self.config.table_clearance)
+            pool: dict[int, list[int]] = {}
+            if len(poses):
+                mids = np.stack([T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]
+                                 for T, q in zip(poses, joints, strict=True)])
+                _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
+                for i, c in enumerate(np.asarray(near).ravel().tolist()):
+                    pool.setdefault(int(c), []).append(i)
+            self._seeds = (scene, poses, joints, pool)
+        _, poses, joints, pool = self._seeds
+        free = pool.get(cluster)
+        if not free:
+            return None
+        i = free.pop(int(rng.integers(len(free))))
+        return poses[i].copy(), joints[i].copy()
 
     def place_start(self, gripper2object: Array, q: Array) -> Array:
         """With a table, move a start pose along the table normal so that the hand's

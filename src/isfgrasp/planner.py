@@ -233,12 +233,16 @@ class Grasp:
 
 class GraspConstraints(Protocol):
     """What a setting adds to the planner (the robot cell, :mod:`isfgrasp.cell`): start
-    orientations, a correction of each ISF result, and a check of each evaluated grasp
+    orientations, whole start poses with their joints (``start``; ``None`` leaves the
+    sample to the planner), a correction of each ISF result, and a check of each evaluated grasp
     (it may mark the grasp colliding, so the regret learns from it)."""
 
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array: ...
 
     def place_start(self, gripper2object: Array, q: Array) -> Array: ...
+
+    def start(self, scene: Scene, cluster: int, rng: np.random.Generator
+              ) -> tuple[Array, Array] | None: ...
 
     def adjust(self, gripper2object: Array, q: Array) -> Array: ...
 
@@ -459,6 +463,7 @@ class Planner:
         records: list[Grasp] = []
         ticker = Ticker("planning: sample", cfg.samples)
         rng_s = np.random.default_rng([cfg.seed, 1])  # the paper's draws stay as they were
+        rng_c = np.random.default_rng([cfg.seed, 3])  # the constraints' own starts
         searching = cfg.axis_starts > 0 or cfg.local_starts > 0
         patch = patch_axis(g, q0) if searching else None
         closing = g.closing_axis(q0) if patch is not None else None
@@ -470,7 +475,11 @@ class Planner:
             ticker.tick(i, f"{sum(r.collision_free for r in records)} collision-free")
             k = sampler.choose()
             u, v = rng_s.random(2)
-            if closing is not None and patch is not None and k in best and u < cfg.local_starts:
+            own = (None if self.constraints is None
+                   else self.constraints.start(scene, k, rng_c))
+            if own is not None:
+                grasp = self.run_sample(scene, own[0], own[1], cluster=k, sample=i)
+            elif closing is not None and patch is not None and k in best and u < cfg.local_starts:
                 b = best[k]
                 c_obj = b.gripper2object[:3, :3] @ g.contact_center(b.joints) \
                     + b.gripper2object[:3, 3]
@@ -481,7 +490,8 @@ class Planner:
                 start = self._pick_start(scene, scene.centres[k], rots, centre0, q0)
             else:
                 start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
-            grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
+            if own is None:
+                grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
             if (grasp.collision_free and np.all(grasp.coverage > 0)
                     and (k not in best or _better(grasp, best[k], cfg.preferred_coverage))):
                 if cfg.refit and self.constraints is None:
