@@ -358,6 +358,10 @@ class CellConstraints:
             poses, joints = antipodal_seeds(pts, nrm, self.table, self.gripper, self._reach,
                                             np.random.default_rng([self.config.plan.seed, 2]),
                                             clearance=self.config.table_clearance)
+            # a seed whose open hand already collides with the part leads nowhere
+            free = [i for i in range(len(poses))
+                    if not scene.collider.check(poses[i], joints[i]).collision]
+            poses, joints = poses[free], joints[free]
             pool: dict[int, list[int]] = {}
             if len(poses):
                 mids = np.stack([T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]

@@ -346,21 +346,33 @@ class Planner:
                      centres, time.perf_counter() - t0, float(mass), np.asarray(com, float))
 
     def run_sample(self, scene: Scene, start: Array, q0: Array, *, cluster: int = -1,
-                   sample: int = -1) -> Grasp:
-        """ISF from ``start`` then :meth:`evaluate`."""
+                   sample: int = -1, keep_start: bool = False) -> Grasp:
+        """ISF from ``start`` then :meth:`evaluate`. With ``keep_start`` (a start that is a
+        grasp candidate of its own, such as an antipodal seed) the start is settled and
+        evaluated as well, and the better of the two is returned (:func:`_preferred`)."""
         g = self.gripper
         fit = isf(scene.index, g, scene.fingers, start, q0, self.config.fit)
+        if keep_start:
+            alt = self._constrained(scene, start, q0, fit, cluster, sample)
+            if not fit.enough_pairs or not np.isfinite(fit.error):
+                return alt
+            grasp = self._constrained(scene, fit.gripper2object, fit.joints, fit, cluster,
+                                      sample)
+            return _preferred(grasp, alt, self.config)
         if not fit.enough_pairs or not np.isfinite(fit.error):
             tau = self.config.score_truncation
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
                          np.zeros(len(g.fingers)), False, float("inf"), cluster, sample, fit, 1.0,
                          contact_score=tau, contact_errors=np.full(len(g.fingers), tau),
                          isf_fit_error=fit.error)
+        return self._constrained(scene, fit.gripper2object, fit.joints, fit, cluster, sample)
+
+    def _constrained(self, scene: Scene, pose: Array, q: Array, fit: FitResult, cluster: int,
+                     sample: int) -> Grasp:
+        """:meth:`evaluate` at ``pose``, ``q``, corrected and checked by the constraints."""
         if self.constraints is None:
-            return self.evaluate(scene, fit.gripper2object, fit.joints, fit=fit,
-                                 cluster=cluster, sample=sample)
+            return self.evaluate(scene, pose, q, fit=fit, cluster=cluster, sample=sample)
         # the constraints correct the pose; settling may undo part of it, so once more
-        pose, q = fit.gripper2object, fit.joints
         for _ in range(2):
             pose = self.constraints.adjust(pose, q)
             grasp = self.evaluate(scene, pose, q, fit=fit, cluster=cluster, sample=sample)
@@ -478,7 +490,8 @@ class Planner:
             own = (None if self.constraints is None
                    else self.constraints.start(scene, k, rng_c))
             if own is not None:
-                grasp = self.run_sample(scene, own[0], own[1], cluster=k, sample=i)
+                grasp = self.run_sample(scene, own[0], own[1], cluster=k, sample=i,
+                                        keep_start=True)
             elif closing is not None and patch is not None and k in best and u < cfg.local_starts:
                 b = best[k]
                 c_obj = b.gripper2object[:3, :3] @ g.contact_center(b.joints) \
@@ -510,6 +523,19 @@ class Planner:
                  cfg.samples, plan_s, sum(r.collision_free for r in records), len(ranked))
         return PlanResult(ranked, records, {"preprocess_s": scene.preprocess_s, "plan_s": plan_s},
                           cfg, scene)
+
+
+def _preferred(a: Grasp, b: Grasp, cfg: PlanConfig) -> Grasp:
+    """Of two evaluations of one sample: the executable one, else the collision-free one,
+    else (and among equals) the one of lower contact score."""
+    hold = cfg.grip_force / cfg.hold_safety
+
+    def key(g: Grasp) -> tuple[bool, bool, bool, float]:
+        return (not g.executable(cfg.min_coverage, max_hold_force=hold),
+                not g.collision_free,
+                not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.contact_score)
+
+    return a if key(a) <= key(b) else b
 
 
 def _better(a: Grasp, b: Grasp, preferred_coverage: float) -> bool:
