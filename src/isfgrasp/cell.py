@@ -359,9 +359,9 @@ class CellConstraints:
                                             np.random.default_rng([self.config.plan.seed, 2]),
                                             clearance=self.config.table_clearance)
             # a seed whose open hand already collides with the part leads nowhere
-            free = [i for i in range(len(poses))
-                    if not scene.collider.check(poses[i], joints[i]).collision]
-            poses, joints = poses[free], joints[free]
+            clear = [i for i in range(len(poses))
+                     if not scene.collider.check(poses[i], joints[i]).collision]
+            poses, joints = poses[clear], joints[clear]
             pool: dict[int, list[int]] = {}
             if len(poses):
                 mids = np.stack([T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]
@@ -371,10 +371,10 @@ class CellConstraints:
                     pool.setdefault(int(c), []).append(i)
             self._seeds = (scene, poses, joints, pool)
         _, poses, joints, pool = self._seeds
-        free = pool.get(cluster)
-        if not free:
+        left = pool.get(cluster)
+        if not left:
             return None
-        i = free.pop(int(rng.integers(len(free))))
+        i = left.pop(int(rng.integers(len(left))))
         return poses[i].copy(), joints[i].copy()
 
     def place_start(self, gripper2object: Array, q: Array) -> Array:
