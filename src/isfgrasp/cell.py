@@ -38,7 +38,7 @@ from .frames import exp_so3
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .objects import ObjectData, PreparedObject, prepare_object
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
-from .table_seeds import antipodal_seeds, jaw_reach
+from .seeds import SeedPool, antipodal_seeds, jaw_reach
 from .tabletop import (
     fit_plane,
     height,
@@ -99,7 +99,7 @@ class CellConfig:
         Complete each part's hidden side by reflection (clouds).
     seed_share : float
         With a table and two fingers, the share of samples that start from an antipodal
-        seed of the sampled cluster (:mod:`isfgrasp.table_seeds`: the jaw across a local
+        seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across a local
         feature, fingertips just above the table) instead of a random start in the cone.
     start_height : float or None, metres
         ISF starts with the hand's lowest point this far above ``table_clearance`` (None:
@@ -323,9 +323,8 @@ class CellConstraints:
         hulls = [np.asarray(gripper.link_meshes[n].convex_hull.vertices) for n in geo.names]
         self._verts = np.concatenate(hulls)
         self._vert_link = np.concatenate([np.full(len(h), i) for i, h in enumerate(hulls)])
-        self._reach = (jaw_reach(gripper, list(zip(geo.links.tolist(), hulls, strict=True)))
-                       if table is not None else None)
-        self._seeds: tuple[Scene, Array, Array, dict[int, list[int]]] | None = None
+        self._reach = jaw_reach(gripper) if table is not None else None
+        self._seeds: SeedPool | None = None
 
     # -- planner hooks
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array:
@@ -353,29 +352,13 @@ class CellConstraints:
         probability ``seed_share`` (``None``: the planner's own start)."""
         if self._reach is None or self.table is None or rng.random() >= self.config.seed_share:
             return None
-        if self._seeds is None or self._seeds[0] is not scene:
-            pts, nrm = scene.prepared.points, scene.prepared.normals
-            poses, joints = antipodal_seeds(pts, nrm, self.table, self.gripper, self._reach,
-                                            np.random.default_rng([self.config.plan.seed, 2]),
-                                            clearance=self.config.table_clearance)
-            # a seed whose open hand already collides with the part leads nowhere
-            clear = [i for i in range(len(poses))
-                     if not scene.collider.check(poses[i], joints[i]).collision]
-            poses, joints = poses[clear], joints[clear]
-            pool: dict[int, list[int]] = {}
-            if len(poses):
-                mids = np.stack([T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]
-                                 for T, q in zip(poses, joints, strict=True)])
-                _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
-                for i, c in enumerate(np.asarray(near).ravel().tolist()):
-                    pool.setdefault(int(c), []).append(i)
-            self._seeds = (scene, poses, joints, pool)
-        _, poses, joints, pool = self._seeds
-        left = pool.get(cluster)
-        if not left:
-            return None
-        i = left.pop(int(rng.integers(len(left))))
-        return poses[i].copy(), joints[i].copy()
+        if self._seeds is None or self._seeds.scene is not scene:
+            poses, joints = antipodal_seeds(
+                scene.prepared.points, scene.prepared.normals, self.table, self.gripper,
+                self._reach, np.random.default_rng([self.config.plan.seed, 2]),
+                clearance=self.config.table_clearance)
+            self._seeds = SeedPool(scene, self.gripper, poses, joints)
+        return self._seeds.draw(cluster, rng)
 
     def place_start(self, gripper2object: Array, q: Array) -> Array:
         """With a table, move a start pose along the table normal so that the hand's

@@ -36,6 +36,7 @@ from .validate import MAX_OBJECT_EXTENT_M
 
 if TYPE_CHECKING:
     from .gripper import Gripper
+    from .seeds import SeedPool
 
 __all__ = ["PlanConfig", "Grasp", "PlanResult", "Scene", "Planner", "plan_grasps",
            "GraspConstraints"]
@@ -114,6 +115,13 @@ class PlanConfig:
     local_starts : float
         Once a cluster has a collision-free grasp that touches with every finger, this
         share of its later samples start from that cluster's best grasp, moved a little.
+    refit : bool
+        ISF once more from each cluster's new best grasp.
+    seed_starts : float
+        Two fingers, no constraints: share of the samples that start from an antipodal
+        seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across the part along
+        a surface normal, the patch's axis along the part's local axis); each seed is
+        also evaluated as it is and the better of it and its ISF result kept.
     """
 
     samples: int = 60
@@ -144,6 +152,7 @@ class PlanConfig:
     axis_starts: float = 0.0
     local_starts: float = 0.0
     refit: bool = False
+    seed_starts: float = 0.0
 
     def validate(self) -> None:
         """Raise :class:`InputError` naming the first field of the wrong type or out of its
@@ -293,6 +302,7 @@ class Planner:
         self.gripper = gripper
         self.config = config or PlanConfig()
         self.constraints = constraints
+        self._pool: SeedPool | None = None
 
     def prepare(self, obj: ObjectData) -> Scene:
         """Downsample, estimate normals, build the lookup and collision structures and
@@ -431,6 +441,24 @@ class Planner:
                      opp, hold, contact_score=sc.score, contact_errors=sc.per_finger,
                      isf_fit_error=fit.error)
 
+    def _seed(self, scene: Scene, cluster: int, rng: np.random.Generator
+              ) -> tuple[Array, Array] | None:
+        """With ``seed_starts``, an antipodal seed of ``cluster`` (or None)."""
+        cfg = self.config
+        if cfg.seed_starts <= 0 or rng.random() >= cfg.seed_starts:
+            return None
+        if self._pool is None or self._pool.scene is not scene:
+            from .seeds import SeedPool, antipodal_seeds, jaw_reach
+
+            reach = jaw_reach(self.gripper)
+            if reach is None:
+                return None
+            poses, joints = antipodal_seeds(scene.prepared.points, scene.prepared.normals,
+                                            None, self.gripper, reach,
+                                            np.random.default_rng([cfg.seed, 2]))
+            self._pool = SeedPool(scene, self.gripper, poses, joints)
+        return self._pool.draw(cluster, rng)
+
     def _pick_start(self, scene: Scene, centre: Array, rotations: Array, contact_centre: Array,
                     q0: Array) -> Array:
         """Among random orientations, the start whose palm (the links that carry no
@@ -487,8 +515,8 @@ class Planner:
             ticker.tick(i, f"{sum(r.collision_free for r in records)} collision-free")
             k = sampler.choose()
             u, v = rng_s.random(2)
-            own = (None if self.constraints is None
-                   else self.constraints.start(scene, k, rng_c))
+            own = (self.constraints.start(scene, k, rng_c) if self.constraints is not None
+                   else self._seed(scene, k, rng_c))
             if own is not None:
                 grasp = self.run_sample(scene, own[0], own[1], cluster=k, sample=i,
                                         keep_start=True)

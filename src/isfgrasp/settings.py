@@ -63,6 +63,7 @@ PLAN_FIELDS: dict[str, Range] = {
     "axis_starts": ("float", 0.0, 1.0, True),
     "local_starts": ("float", 0.0, 1.0, True),
     "refit": ("bool", 0, 0, True),
+    "seed_starts": ("float", 0.0, 1.0, True),
 }
 FIT_FIELDS: dict[str, Range] = {
     "alpha": ("float", 0.0, 1e6, True),

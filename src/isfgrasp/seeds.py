@@ -1,0 +1,234 @@
+"""Antipodal start poses for a two-finger gripper: on parts lying on a support plane, and
+on a part in free space.
+
+A part on a table is usually wider than the jaw and only a few centimetres tall, so a
+grasp from above must take a local feature (a shaft, a handle, an ear) with the
+fingertips just above the table. Random starts in the approach cone rarely land there;
+ISF then slides to the top of the part. These seeds put the hand where such a grasp can
+exist, and ISF refines from there:
+
+1. Surface points whose normal is within ``max_tilt_deg`` of the table plane, at heights
+   the patches can reach with the fingertips above the table, are drawn (seeded).
+2. From each, the closing line runs inward along the normal's horizontal part; the far
+   side is the first point near that line, farther than ``min_gap``, whose normal faces
+   along the line (the surface where the line leaves the part).
+3. A seed is kept when that width lies inside the jaw's opening range at the patch; the
+   hand is put with its approach axis down the table normal, its closing axis along the
+   line, its contact centre over the line's middle at the point's height (at least the
+   lowest height the fingertips allow).
+
+Without a plane (a whole part in free space) the closing line runs inward along the full
+normal, and the hand is turned about it so that the patch's own axis (a groove's axis,
+:func:`isfgrasp.search.patch_axis`) lies along the part's local axis at the point: the
+direction along which the nearby normals vary least (a shaft's axis); both ways round.
+
+Only grippers with two fingers get seeds (a closing axis is needed); the planner's own
+starts serve the others. :class:`SeedPool` keeps the seeds that do not collide at the
+start, grouped by the planner's nearest cluster centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+from pykdtree.kdtree import KDTree
+
+from .gripper import Gripper
+
+if TYPE_CHECKING:
+    from .planner import Scene
+
+__all__ = ["JawReach", "jaw_reach", "antipodal_seeds", "SeedPool"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JawReach:
+    """What the seeds need to know of a two-finger hand, in its base frame.
+
+    ``tip_ahead``: how far the farthest link point lies ahead of the contact centre along
+    the approach axis (the fingertips); ``patch_below`` / ``patch_above``: the patches'
+    extent along the approach axis about the contact centre (below = towards the tips);
+    ``gap_lo`` / ``gap_hi``: the distance between the two patches' inner surfaces along
+    the closing axis at the closed and the open limit.
+    """
+
+    approach: Array
+    closing: Array
+    patch: Array
+    tip_ahead: float
+    patch_below: float
+    patch_above: float
+    gap_lo: float
+    gap_hi: float
+
+
+def jaw_reach(gripper: Gripper) -> JawReach | None:
+    """:class:`JawReach` of ``gripper`` (``None`` unless it has two fingers)."""
+    if len(gripper.fingers) != 2:
+        return None
+    q0 = np.asarray(gripper.initial, dtype=np.float64)
+    a = np.asarray(gripper.approach, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    c = gripper.closing_axis(q0)
+    c = c - (c @ a) * a
+    if np.linalg.norm(c) < 1e-9:
+        return None
+    c = c / np.linalg.norm(c)
+    from .collision import link_geometry
+
+    cc = gripper.contact_center(q0)
+    poses = gripper.table.link_poses(q0)
+    geo = link_geometry(gripper)
+    ahead = -np.inf
+    for i, name in zip(geo.links.tolist(), geo.names, strict=True):
+        v = np.asarray(gripper.link_meshes[name].convex_hull.vertices)
+        ahead = max(ahead, float(((v @ poses[i][:3, :3].T + poses[i][:3, 3] - cc) @ a).max()))
+
+    def gap(q: Array) -> tuple[float, float, float]:
+        (p0, _), (p1, _) = gripper.finger_points(q)
+        along = np.concatenate([p0, p1]) - gripper.contact_center(q)
+        return _gap(gripper, q, c), float(-(along @ a).min()), float((along @ a).max())
+
+    from .search import patch_axis
+
+    lo = gap(np.asarray(gripper.lower, dtype=np.float64))
+    hi = gap(np.asarray(gripper.upper, dtype=np.float64))
+    g_lo, g_hi = sorted((lo[0], hi[0]))
+    p = patch_axis(gripper, q0)
+    p = np.cross(a, c) if p is None else p - (p @ c) * c
+    p = p / np.linalg.norm(p)
+    return JawReach(a, c, p, ahead, hi[1], hi[2], max(g_lo, 0.0), g_hi)
+
+
+def _frame(a: Array, c: Array, a_w: Array, c_w: Array) -> Array:
+    """Rotation taking base-frame ``a`` to ``a_w`` and ``c`` to ``c_w`` (both pairs
+    orthonormal)."""
+    B = np.stack([a, c, np.cross(a, c)], axis=1)
+    W = np.stack([a_w, c_w, np.cross(a_w, c_w)], axis=1)
+    return np.asarray(W @ B.T)
+
+
+def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper: Gripper,
+                    reach: JawReach, rng: np.random.Generator, *, n: int = 400,
+                    clearance: float = 0.001, tube: float = 0.0015,
+                    max_tilt_deg: float = 35.0, min_gap: float = 0.003,
+                    step: float = 0.0005, axis_radius: float = 0.004) -> tuple[Array, Array]:
+    """Up to ``n`` start poses ``(m, 4, 4)`` (gripper2object, the points' frame) and their
+    joints ``(m, k)`` (the jaw a few millimetres wider than the part there); see the
+    module docstring. ``plane`` is ``(a, b, c, d)`` with a unit normal pointing up (None:
+    free space), ``clearance`` the fingertips' least height above it."""
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    empty = np.zeros((0, 4, 4)), np.zeros((0, len(gripper.lower)))
+    if reach.gap_hi <= min_gap or not len(pts):
+        return empty
+    if plane is not None:
+        up = np.asarray(plane[:3], dtype=np.float64)
+        h = pts @ up + float(plane[3])
+        lowest = clearance + reach.tip_ahead  # least height of the contact centre
+        horiz = nrm - (nrm @ up)[:, None] * up
+        hn = np.linalg.norm(horiz, axis=1)
+        ok = (hn > np.cos(np.radians(max_tilt_deg)))
+        ok &= (h > lowest - reach.patch_below) & (h < max(lowest + reach.patch_above,
+                                                          float(h.max())))
+        cand = np.flatnonzero(ok)
+    else:
+        cand = np.arange(len(pts))
+    if not len(cand):
+        return empty
+    pick = rng.choice(cand, size=min(len(cand), 4 * n), replace=False)
+    if plane is not None:
+        d = -horiz[pick] / hn[pick, None]  # inward closing line, horizontal
+    else:
+        d = -nrm[pick] / np.linalg.norm(nrm[pick], axis=1)[:, None]
+    t = np.arange(min_gap, reach.gap_hi + step, step)
+    ray = pts[pick, None, :] + t[None, :, None] * d[:, None, :]
+    tree = KDTree(pts)
+    dist, idx = tree.query(ray.reshape(-1, 3), k=1)
+    dist = np.asarray(dist).reshape(len(pick), len(t))
+    idx = np.asarray(idx).reshape(len(pick), len(t)).astype(np.int64)
+    facing = np.einsum("mtk,mk->mt", nrm[idx], d) > 0.3
+    exit_ = (dist < tube) & facing
+    has = exit_.any(axis=1)
+    width = t[np.argmax(exit_, axis=1)]
+    keep = has & (width >= reach.gap_lo) & (width <= reach.gap_hi - 2 * clearance)
+    keep_i = np.flatnonzero(keep)[:n]
+    if not len(keep_i):
+        return empty
+    lo = np.asarray(gripper.lower, dtype=np.float64)
+    hi = np.asarray(gripper.upper, dtype=np.float64)
+    g_lo = _gap(gripper, lo, reach.closing)
+    g_hi = _gap(gripper, hi, reach.closing)
+    poses, joints = [], []
+    for i in keep_i:
+        # open the jaw to the part's width plus a few millimetres (the gap is close to
+        # linear in the joints between the limits)
+        s = np.clip((width[i] + 0.004 - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
+        q = lo + s * (hi - lo)
+        cc = gripper.contact_center(q)
+        p = pts[pick[i]]
+        mid = p + 0.5 * width[i] * d[i]
+        if plane is not None:
+            mid = mid + (max(lowest, float(h[pick[i]])) - float(mid @ up + plane[3])) * up
+            rotations = [_frame(reach.approach, reach.closing, -up, d[i])]
+        else:
+            e = _local_axis(tree, pts, nrm, p, d[i], axis_radius)
+            rotations = [_frame(reach.patch, reach.closing, e, d[i]),
+                         _frame(reach.patch, reach.closing, -e, d[i])]
+        for R in rotations:
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = mid - R @ cc
+            poses.append(T)
+            joints.append(q)
+    return np.stack(poses), np.stack(joints)
+
+
+def _local_axis(tree: KDTree, pts: Array, nrm: Array, p: Array, d: Array, radius: float
+                ) -> Array:
+    """Unit direction across ``d`` along which the normals near ``p`` vary least."""
+    dist, idx = tree.query(p[None, :], k=32, distance_upper_bound=radius)
+    idx = np.asarray(idx).ravel()
+    idx = idx[idx < len(pts)]
+    P = np.eye(3) - np.outer(d, d)
+    n = nrm[idx] @ P
+    w, v = np.linalg.eigh(n.T @ n + 1e-9 * np.outer(d, d))
+    across = [v[:, j] for j in range(3) if abs(v[:, j] @ d) < 0.5]
+    e = P @ across[0]
+    return np.asarray(e / np.linalg.norm(e))
+
+
+class SeedPool:
+    """Seeds of one scene that do not collide at the start, by nearest cluster centre."""
+
+    def __init__(self, scene: Scene, gripper: Gripper, poses: Array, joints: Array) -> None:
+        self.scene = scene
+        clear = [i for i in range(len(poses))
+                 if not scene.collider.check(poses[i], joints[i]).collision]
+        self.poses, self.joints = poses[clear], joints[clear]
+        self.by_cluster: dict[int, list[int]] = {}
+        if len(self.poses):
+            mids = np.stack([T[:3, :3] @ gripper.contact_center(q) + T[:3, 3]
+                             for T, q in zip(self.poses, self.joints, strict=True)])
+            _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
+            for i, c in enumerate(np.asarray(near).ravel().tolist()):
+                self.by_cluster.setdefault(int(c), []).append(i)
+
+    def draw(self, cluster: int, rng: np.random.Generator) -> tuple[Array, Array] | None:
+        """A seed of ``cluster`` not drawn before (None when it has none left)."""
+        left = self.by_cluster.get(cluster)
+        if not left:
+            return None
+        i = left.pop(int(rng.integers(len(left))))
+        return self.poses[i].copy(), self.joints[i].copy()
+
+
+def _gap(gripper: Gripper, q: Array, c: Array) -> float:
+    """Distance between the two patches' inner surfaces along ``c`` at ``q``."""
+    (p0, _), (p1, _) = gripper.finger_points(q)
+    return float((p1 @ c).min() - (p0 @ c).max())
