@@ -151,7 +151,7 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
             continue
         r = sim.execute(g)
         info.update(success=r.success, kind=r.kind, reason=r.reason, slip_mm=r.slip_mm,
-                    sim_s=r.sim_time_s)
+                    sim_s=r.sim_time_s, notes=list(r.notes))
     d = cm.decompositions["part0"]
     return {"object": obj["name"], "rest_mm": mm, "rest_deg": deg, "model_s": model_s,
             "height_mm": float(posed.bounds[1, 2] * 1e3),
@@ -212,6 +212,9 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
         for mode, target in (("1 view", "80 %"), ("2 views", "90 %"), ("mesh", "-")):
             ok, n = _rate(rows, mode)
             lines.append(f"| {mode} | {ok} / {n} ({100 * ok / max(n, 1):.0f} %) | {target} |")
+        lines += ["", "\"moved on approach\": a part moved more than 1 mm / 2 deg but less than "
+                  "5 mm / 10 deg before the fingers closed (a finger brushed it); the grasp went "
+                  "on (see docs/cell-simulation.md).", ""]
         lines += ["", "| object | height, footprint mm | rest | " + " | ".join(
             f"{r['mode']} az {r['azimuth']:g}" if r["azimuth"] is not None else "mesh"
             for r in rows[0]["runs"]) + " |",
@@ -219,7 +222,8 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
         for row in rows:
             cells = []
             for r in row["runs"]:
-                cells.append("holds" if r.get("success") else (r.get("kind") or "fails"))
+                cell = "holds" if r.get("success") else (r.get("kind") or "fails")
+                cells.append(cell + (" (moved on approach)" if r.get("notes") else ""))
             fp = " x ".join(f"{x:.0f}" for x in row["footprint_mm"])
             lines.append(f"| {row['object']} | {row['height_mm']:.0f}, {fp} | "
                          f"{row['rest_mm']:.1f} mm / {row['rest_deg']:.1f} deg | "

@@ -29,6 +29,7 @@ from isfgrasp.gripper import Gripper, load_gripper  # noqa: E402
 from isfgrasp.sim.cell import (  # noqa: E402
     CellModel,
     CellSim,
+    CellSimConfig,
     ExecGrasp,
     build_cell_model,
     check_pose,
@@ -145,6 +146,19 @@ def test_pushing_a_part_on_the_way_in_is_reported(two_boxes: CellModel) -> None:
     r = sim.execute(ExecGrasp(g.gripper2table, g.joints, side, g.open_joints))
     assert r.kind == "approach_collision" and "pushed part 0" in r.reason, r
     assert 1.0 < r.moved_before_contact[0] < 10.0  # stopped as soon as it moved 1 mm
+
+
+def test_a_push_within_the_limit_goes_on_and_is_noted(two_boxes: CellModel) -> None:
+    # the same sideways approach, with a push limit it does not reach: the grasp goes on
+    # (the box ends up elsewhere) and the result says the hand pushed it
+    sim = fresh(two_boxes, resting(0.0))
+    sim.cell = CellSimConfig(max_push_mm=500.0, max_push_deg=180.0)
+    g = top_grasp()
+    side = make_pose(DOWN, [-0.06, 0.0, 0.045])
+    r = sim.execute(ExecGrasp(g.gripper2table, g.joints, side, g.open_joints))
+    assert r.kind != "approach_collision", r
+    assert r.moved_before_contact[0] > 5.0
+    assert len(r.notes) == 1 and "pushed by the hand" in r.notes[0]
 
 
 def test_a_pregrasp_inside_a_neighbour_is_a_collision(two_boxes: CellModel) -> None:

@@ -86,7 +86,12 @@ class CellSimConfig:
         How long a part placed where it lies must stay put before the hand moves (0.3).
     max_rest_mm, max_rest_deg : float
         A part that moves more than this before the fingers close has not been grasped
-        where it lay (1 mm, 2 degrees).
+        where it lay (1 mm, 2 degrees): the execution goes on and the result's ``notes``
+        say so.
+    max_push_mm, max_push_deg : float
+        A part moved more than this on the approach (pushed by the hand, or by itself)
+        stops the execution: ``approach_collision`` or ``moved_before_contact`` (5 mm,
+        10 degrees).
     settle_time_max : float
         Longest settling of dropped parts (3.0).
     still_speed : float, m/s
@@ -99,6 +104,8 @@ class CellSimConfig:
     rest_time: float = 0.3
     max_rest_mm: float = 1.0
     max_rest_deg: float = 2.0
+    max_push_mm: float = 5.0
+    max_push_deg: float = 10.0
     settle_time_max: float = 3.0
     still_speed: float = 0.0005
 
@@ -555,6 +562,7 @@ class CellSim:
         dt = m.opt.timestep
         check = max(1, int(round(0.005 / dt)))
         moved: tuple[float, float] = (0.0, 0.0)
+        moved_part = -1
         pushed: set[int] = set()  # parts the hand touched on the way
         if grasp.pregrasp2table is not None:
             goal = setup.gripper2world
@@ -576,8 +584,10 @@ class CellSim:
                                f"table ({table_pen * 1e3:.1f} mm deep, "
                                f"{(1.0 - s) * dist * 1e3:.0f} mm before the grasp pose)")
                 i, mm, deg = self._most_moved(rest)
-                moved = (mm, deg)
-                if mm > cell.max_rest_mm or deg > cell.max_rest_deg:
+                if mm > moved[0] or deg > moved[1]:
+                    moved = (max(mm, moved[0]), max(deg, moved[1]))
+                    moved_part = i
+                if mm > cell.max_push_mm or deg > cell.max_push_deg:
                     at = f"{(1.0 - s) * dist * 1e3:.0f} mm before the grasp pose"
                     if i in pushed:
                         return out("approach_collision", f"collision on approach: the hand "
@@ -587,6 +597,11 @@ class CellSim:
                                f"{mm:.1f} mm / {deg:.1f} deg on the table before the hand "
                                f"touched it ({at}): it was not at rest",
                                moved_before_contact=moved)
+        notes: tuple[str, ...] = ()
+        if moved[0] > cell.max_rest_mm or moved[1] > cell.max_rest_deg:
+            how = "pushed by the hand" if moved_part in pushed else "by itself"
+            notes = (f"part {moved_part} moved {moved[0]:.1f} mm / {moved[1]:.1f} deg on the "
+                     f"approach ({how}); the grasp went on",)
 
         # close
         d.ctrl[cm.actuator] = setup.target
@@ -602,7 +617,7 @@ class CellSim:
         full = (mj.mjtWarning.mjWARN_CNSTRFULL, mj.mjtWarning.mjWARN_CONTACTFULL)
         if any(d.warning[w].number for w in full):
             return out("simulator", "simulator limit: MuJoCo ran out of memory for contacts "
-                       "while the fingers closed", moved_before_contact=moved)
+                       "while the fingers closed", moved_before_contact=moved, notes=notes)
         touch, _, _ = self.contacts()
         fingers = set(cm.finger_bodies)
         touched = tuple(sorted(p for p, b in touch.items() if b & fingers))
@@ -611,7 +626,7 @@ class CellSim:
         if not touched:
             return out("closed_on_nothing", "closed on nothing: no finger touches a part "
                        "after closing", moved_before_contact=moved,
-                       fingers_touching=fingers_touching)
+                       fingers_touching=fingers_touching, notes=notes)
         Tc = self._hand_pose()
         in_hand0 = {p: invert_pose(Tc) @ self.part_pose(p) for p in touched}
 
@@ -628,7 +643,7 @@ class CellSim:
         if any(d.warning[w].number for w in unstable + full):
             return out("simulator", "simulator limit: the simulation became unstable or ran "
                        "out of contact memory during the lift", moved_before_contact=moved,
-                       touched=touched, fingers_touching=fingers_touching)
+                       touched=touched, fingers_touching=fingers_touching, notes=notes)
         touch, _, _ = self.contacts()
         lifted = tuple(int(i) for i in np.flatnonzero(self.active)
                        if int(i) in touch and self.part_pose(int(i))[2, 3]
@@ -637,7 +652,8 @@ class CellSim:
         focus = lifted[0] if lifted else touched[0]
         o2g = invert_pose(Th) @ self.part_pose(focus)
         common: dict[str, Any] = dict(lifted=lifted, touched=touched, moved_before_contact=moved,
-                                      fingers_touching=fingers_touching, object2gripper_end=o2g)
+                                      fingers_touching=fingers_touching, object2gripper_end=o2g,
+                                      notes=notes)
         if len(lifted) > 1:
             return out("lifted_several", f"lifted {len(lifted)} parts at once "
                        f"({', '.join(map(str, lifted))})", **common)

@@ -18,9 +18,10 @@ them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clea
 The world frame of views, plans and the report is the table frame (table ``z = 0``,
 ``+z`` up). A miss is reported with its kind: ``no_grasp`` (nothing planned),
 ``pregrasp_collision``, ``approach_collision`` (the hand hit the table, or pushed a part
-more than 1 mm / 2 degrees before the fingers closed), ``moved_before_contact`` (a part
+more than 5 mm / 10 degrees before the fingers closed), ``moved_before_contact`` (a part
 moved that much untouched: it was not at rest), ``closed_on_nothing``, ``slipped``,
-``lifted_several``, ``simulator``.
+``lifted_several``, ``simulator``. A smaller push (over 1 mm / 2 degrees) lets the grasp go
+on and is noted in the attempt's ``notes``.
 """
 
 from __future__ import annotations
@@ -434,6 +435,7 @@ def pick_dict(report: PickReport) -> dict[str, Any]:
             "moved_before_contact_deg": None if r is None else num(r.moved_before_contact[1]),
             "slip_mm": None if r is None else num(r.slip_mm),
             "slip_deg": None if r is None else num(r.slip_deg),
+            "notes": [] if r is None else list(r.notes),
             "sim_time_s": None if r is None else r.sim_time_s,
             "part_poses": {str(i): T.tolist() for i, T in a.part_poses.items()},
         })
