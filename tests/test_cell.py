@@ -139,6 +139,31 @@ def test_pregrasp_through_a_neighbour_is_rejected(gripper) -> None:
     assert reason is None
 
 
+@pytest.mark.parametrize("gap_mm, clear", [(0.5, False), (1.6, True)])
+def test_a_path_that_grazes_a_neighbour_is_rejected(gripper, gap_mm, clear) -> None:
+    """The open hand comes straight down beside a tall neighbour whose face lies gap_mm
+    beyond the hand's outermost point: within the 1 mm path clearance it is rejected."""
+    target = box([0.02, 0.016, 0.024])
+    q = np.array([0.013])
+    qo = open_joints(gripper, q, 0.01)
+    straight = top_down(True, np.array([0.0, 0.0, 0.02]), gripper, q)
+    poses = gripper.table.link_poses(qo)
+    outer = -np.inf
+    for name, mesh in gripper.link_meshes.items():
+        M = straight @ poses[gripper.table.link_index(name)]
+        v = np.asarray(mesh.vertices) @ M[:3, :3].T + M[:3, 3]
+        outer = max(outer, float(v[:, 1].max()))
+    width = 0.01
+    neighbour = box([0.03, width, 0.08], centre_xy=(0.0, outer + gap_mm * 1e-3 + width / 2))
+    cons = _constraints(gripper, [target, neighbour])
+    scene = _scene(gripper, [target, neighbour])
+    reason, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0], seg=0)
+    if clear:
+        assert reason is None
+    else:
+        assert reason == "the approach path collides"
+
+
 def test_open_joints_widen_by_the_margin(gripper) -> None:
     q = np.array([0.009])
     qo = open_joints(gripper, q, 0.01)

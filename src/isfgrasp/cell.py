@@ -85,6 +85,9 @@ class CellConfig:
         The pre-grasp opens the jaw this much wider than the grasp (or to its limit).
     path_step : float, metres
         Spacing of the poses tested along the path from the pre-grasp.
+    path_clearance : float, metres
+        On that path, before the grasp pose, every link of the open hand stays this far from
+        every point (at most 2 mm): a finger that grazes a part on the way down tips it over.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -116,6 +119,7 @@ class CellConfig:
     pregrasp_distance: float = 0.05
     open_margin: float = 0.01
     path_step: float = 0.0025
+    path_clearance: float = 0.001
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -133,6 +137,7 @@ class CellConfig:
             ("approach_cone_deg", 0 <= self.approach_cone_deg <= 180),
             ("pregrasp_distance", self.pregrasp_distance >= 0),
             ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
+            ("path_clearance", 0 <= self.path_clearance <= 0.002),
             ("unseen", self.unseen in ("allow", "reject")),
             ("unseen_tolerance", self.unseen_tolerance >= 0),
             ("segment_distance", self.segment_distance > 0),
@@ -550,7 +555,7 @@ class CellConstraints:
             P[:3, 3] -= s * back
             if len(sub):
                 per_link, _ = scene.collider.object_in_links(P, qo, points=sub)
-                if per_link.min() < -tol:
+                if per_link.min() < (-tol if s == 0.0 else cfg.path_clearance):
                     return ("the pre-grasp collides" if s == 1.0 else
                             "the approach path collides"), 0.0
             if self.seen is not None:

@@ -23,8 +23,8 @@ normal, and the hand is turned about it so that the patch's own axis (a groove's
 direction along which the nearby normals vary least (a shaft's axis); both ways round.
 
 Only grippers with two fingers get seeds (a closing axis is needed); the planner's own
-starts serve the others. :class:`SeedPool` keeps the seeds that do not collide at the
-start, grouped by the planner's nearest cluster centre.
+starts serve the others. :class:`SeedPool` groups the seeds by the planner's nearest
+cluster centre and hands out those that do not collide at the start.
 """
 
 from __future__ import annotations
@@ -204,28 +204,29 @@ def _local_axis(tree: KDTree, pts: Array, nrm: Array, p: Array, d: Array, radius
 
 
 class SeedPool:
-    """Seeds of one scene that do not collide at the start, by nearest cluster centre."""
+    """Seeds of one scene by nearest cluster centre; a seed whose open hand collides with
+    the part at the start is skipped when drawn (checked then, not for every seed)."""
 
     def __init__(self, scene: Scene, gripper: Gripper, poses: Array, joints: Array) -> None:
         self.scene = scene
-        clear = [i for i in range(len(poses))
-                 if not scene.collider.check(poses[i], joints[i]).collision]
-        self.poses, self.joints = poses[clear], joints[clear]
+        self.poses, self.joints = poses, joints
         self.by_cluster: dict[int, list[int]] = {}
-        if len(self.poses):
+        if len(poses):
             mids = np.stack([T[:3, :3] @ gripper.contact_center(q) + T[:3, 3]
-                             for T, q in zip(self.poses, self.joints, strict=True)])
+                             for T, q in zip(poses, joints, strict=True)])
             _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
             for i, c in enumerate(np.asarray(near).ravel().tolist()):
                 self.by_cluster.setdefault(int(c), []).append(i)
 
     def draw(self, cluster: int, rng: np.random.Generator) -> tuple[Array, Array] | None:
-        """A seed of ``cluster`` not drawn before (None when it has none left)."""
+        """A seed of ``cluster`` not drawn before whose start is collision-free (None when
+        it has none left)."""
         left = self.by_cluster.get(cluster)
-        if not left:
-            return None
-        i = left.pop(int(rng.integers(len(left))))
-        return self.poses[i].copy(), self.joints[i].copy()
+        while left:
+            i = left.pop(int(rng.integers(len(left))))
+            if not self.scene.collider.check(self.poses[i], self.joints[i]).collision:
+                return self.poses[i].copy(), self.joints[i].copy()
+        return None
 
 
 def _gap(gripper: Gripper, q: Array, c: Array) -> float:
