@@ -1,9 +1,11 @@
 """Benchmark: the robot cell in MuJoCo -- grasps planned from depth views of parts on a table,
 executed against the true mesh; sequential picking in clutter.
 
-Single parts: every object of ``objects.json`` (its ``scale``) rests on the table in its
-most probable stable pose (``trimesh``'s ``compute_stable_poses``; the part first lies
-still for 0.3 s in MuJoCo, a part that moves more than 1 mm / 2 degrees is reported). For
+Single parts: every object of ``objects.json`` (its ``scale``) is put on the table in its
+most probable stable pose (``trimesh``'s ``compute_stable_poses``) and settled by MuJoCo
+(decomposed whole, at most 3 s); the settled pose is rendered and planned on. Before each
+execution the part lies still for 0.3 s; one that moves more than 1 mm / 2 degrees is
+reported. For
 each camera azimuth (``--azimuths``, default 0 and 90 degrees) it is rendered by ray
 casting (640 x 480, 60 degree field of view, 0.4 m, 45 degrees elevation, 0.5 mm noise),
 once with one camera and once with a second camera at the opposite azimuth, and planned
@@ -48,7 +50,7 @@ from isfgrasp.gripper import load_gripper  # noqa: E402
 from isfgrasp.io import atomic_write_text  # noqa: E402
 from isfgrasp.objects import load_object, object_from_mesh  # noqa: E402
 from isfgrasp.planner import PlanConfig  # noqa: E402
-from isfgrasp.sim.cell import CellSim, ExecGrasp, build_cell_model  # noqa: E402
+from isfgrasp.sim.cell import CellSim, ExecGrasp, build_cell_model, pose_change  # noqa: E402
 from isfgrasp.sim.pick import PickConfig, pick, pick_dict, render_views  # noqa: E402
 from isfgrasp.sim.simulate import grasp_space  # noqa: E402
 
@@ -101,7 +103,17 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
            samples: int) -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
-    P = resting_pose(mesh)
+    P0 = resting_pose(mesh)
+    # settled by physics (the part decomposed whole, as the pick run does): a stable pose
+    # of the triangle mesh need not be one of the simulated part (a toy car rocks on its
+    # wheels); the settled pose is the truth the cameras see and the hand meets
+    t0 = time.perf_counter()
+    whole = CellSim(build_cell_model(gripper, [mesh]))
+    whole.set_part_pose(0, P0)
+    settle_s = whole.settle(max_time=3.0)
+    P = whole.part_pose(0)
+    settle_mm, settle_deg = pose_change(P0, P)
+    settle_wall = time.perf_counter() - t0
     posed = mesh.copy()
     posed.apply_transform(P)
     cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0))
@@ -156,7 +168,9 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     return {"object": obj["name"], "rest_mm": mm, "rest_deg": deg, "model_s": model_s,
             "height_mm": float(posed.bounds[1, 2] * 1e3),
             "footprint_mm": [float(x * 1e3) for x in posed.extents[:2]],
-            "fill_mm": d.fill_m * 1e3, "decomposition": d.method, "runs": runs}
+            "fill_mm": d.fill_m * 1e3, "decomposition": d.method, "runs": runs,
+            "settle": {"simulated_s": settle_s, "moved_mm": settle_mm, "moved_deg": settle_deg,
+                       "wall_s": settle_wall}}
 
 
 def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
@@ -206,8 +220,9 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
             lines += [f"- {r['object']}: not measured ({r['error']})"]
     rows = [r for r in rows if r.get("runs")]
     if rows:
-        lines += ["Single parts: each in its most probable stable pose (trimesh "
-                  "compute_stable_poses), lying still 0.3 s in MuJoCo first.", ""]
+        lines += ["Single parts: each put in its most probable stable pose (trimesh "
+                  "compute_stable_poses), settled by MuJoCo (the rest column: how far it "
+                  "moved then), lying still 0.3 s before each execution.", ""]
         lines += ["## Single parts: top-1 holds", "", "| | holds | target |", "|---|---|---|"]
         for mode, target in (("1 view", "80 %"), ("2 views", "90 %"), ("mesh", "-")):
             ok, n = _rate(rows, mode)
@@ -225,8 +240,10 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
                 cell = "holds" if r.get("success") else (r.get("kind") or "fails")
                 cells.append(cell + (" (moved on approach)" if r.get("notes") else ""))
             fp = " x ".join(f"{x:.0f}" for x in row["footprint_mm"])
+            st = row.get("settle", {})
             lines.append(f"| {row['object']} | {row['height_mm']:.0f}, {fp} | "
-                         f"{row['rest_mm']:.1f} mm / {row['rest_deg']:.1f} deg | "
+                         f"{st.get('moved_mm', float('nan')):.1f} mm / "
+                         f"{st.get('moved_deg', float('nan')):.1f} deg | "
                          + " | ".join(cells) + " |")
         kinds = Counter(r.get("kind") for row in rows for r in row["runs"]
                         if not r.get("success"))

@@ -6,9 +6,9 @@ ray casting (640 x 480, 60 degree field of view, 0.4 m away, 45 degrees elevatio
 samples, seed 0, table found in the cloud) ``--repeat`` times after one warm-up. Reported
 per object, medians: CPU seconds of this process (``time.process_time``, one thread: what
 one core needs, whatever else the machine does) and wall seconds, split into
-preprocessing of the cloud (:func:`isfgrasp.views.preprocess_views`: fuse, thin, clean,
-smooth, normals), the scene (table, parts, hidden sides, masses, unseen space, lookup and
-collision structures) and planning (the 60 samples and the cell's checks).
+preprocessing of the view (:func:`isfgrasp.cell.observe`: fuse, thin, table, clean,
+smooth and orient what is above it, parts, hidden sides, masses, unseen space), the scene
+(lookup and collision structures) and planning (the 60 samples and the cell's checks).
 
 Writes ``benchmarks/results/cell_time.md`` and ``cell_time.json`` with the machine's load.
 
@@ -76,13 +76,15 @@ def main() -> None:
         plan_cell(gripper, [view], cfg)  # warm-up: compiled kernels, link grids
         runs = []
         for _ in range(args.repeat):
-            c0, w0 = time.process_time(), time.perf_counter()
-            preprocess_views([view])
-            prep_cpu, prep_wall = time.process_time() - c0, time.perf_counter() - w0
+            c0 = time.process_time()
+            preprocess_views([view])  # the whole cloud, table and all, for comparison
+            whole_cpu = time.process_time() - c0
             plan = plan_cell(gripper, [view], cfg)
             t = plan.timing
-            runs.append({"preprocess_views_cpu_s": prep_cpu, "preprocess_views_wall_s": prep_wall,
-                         "scene_cpu_s": t["preprocess_cpu_s"] - prep_cpu,
+            runs.append({"whole_cloud_cpu_s": whole_cpu,
+                         "views_cpu_s": t["views_cpu_s"],
+                         "preprocess_views_cpu_s": t["observe_cpu_s"],
+                         "scene_cpu_s": t["preprocess_cpu_s"] - t["observe_cpu_s"],
                          "plan_cpu_s": t["plan_cpu_s"], "plan_wall_s": t["plan_s"],
                          "total_cpu_s": t["preprocess_cpu_s"] + t["plan_cpu_s"],
                          "executable": len(plan.grasps)})
@@ -102,12 +104,19 @@ def main() -> None:
              f"cores, load average {load0[0]:.1f} before / {load1[0]:.1f} after; groove-y10, "
              f"60 samples; medians of {args.repeat} runs. CPU = this process's CPU seconds "
              "(one thread); wall times on a loaded machine are longer.", "",
-             "| object | points | preprocess cloud CPU (s) | scene CPU (s) | plan CPU (s) | "
-             "plan wall (s) | executable |", "|---|---|---|---|---|---|---|"]
+             "Preprocess = `cell.observe`: fuse and thin the view, find the table, clean, "
+             "smooth and orient what lies above it (views), then segment the parts, complete "
+             "their hidden sides, weigh them and build the unseen-space images. Scene = the "
+             "planner's lookup and collision structures. For comparison, "
+             "`preprocess_views` on the whole cloud (table and all).", "",
+             "| object | points | preprocess CPU (s) | of which views (s) | scene CPU (s) | "
+             "plan CPU (s) | plan wall (s) | executable | whole cloud CPU (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['object']} | {r['points']} | {r['preprocess_views_cpu_s']:.3f} | "
-                     f"{r['scene_cpu_s']:.3f} | {r['plan_cpu_s']:.3f} | {r['plan_wall_s']:.2f} | "
-                     f"{r['executable']:.0f} |")
+                     f"{r['views_cpu_s']:.3f} | {r['scene_cpu_s']:.3f} | {r['plan_cpu_s']:.3f} | "
+                     f"{r['plan_wall_s']:.2f} | {r['executable']:.0f} | "
+                     f"{r['whole_cloud_cpu_s']:.3f} |")
     col = {k: statistics.median(r[k] for r in rows) for k in
            ("preprocess_views_cpu_s", "scene_cpu_s", "plan_cpu_s")}
     lines += ["", f"Median over objects: preprocess {col['preprocess_views_cpu_s']:.3f} s CPU "

@@ -142,7 +142,7 @@ def test_pregrasp_through_a_neighbour_is_rejected(gripper) -> None:
 @pytest.mark.parametrize("gap_mm, clear", [(0.5, False), (1.6, True)])
 def test_a_path_that_grazes_a_neighbour_is_rejected(gripper, gap_mm, clear) -> None:
     """The open hand comes straight down beside a tall neighbour whose face lies gap_mm
-    beyond the hand's outermost point: within the 1 mm path clearance it is rejected."""
+    beyond the hand's outermost point: within a 1 mm path clearance it is rejected."""
     target = box([0.02, 0.016, 0.024])
     q = np.array([0.013])
     qo = open_joints(gripper, q, 0.01)
@@ -155,7 +155,7 @@ def test_a_path_that_grazes_a_neighbour_is_rejected(gripper, gap_mm, clear) -> N
         outer = max(outer, float(v[:, 1].max()))
     width = 0.01
     neighbour = box([0.03, width, 0.08], centre_xy=(0.0, outer + gap_mm * 1e-3 + width / 2))
-    cons = _constraints(gripper, [target, neighbour])
+    cons = _constraints(gripper, [target, neighbour], path_clearance=0.001)
     scene = _scene(gripper, [target, neighbour])
     reason, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0], seg=0)
     if clear:
@@ -250,9 +250,10 @@ def _scene(gripper, meshes):
                                                 mass=0.01, com=pts.mean(axis=0))
 
 
-def _constraints(gripper, meshes, seen=None):
+def _constraints(gripper, meshes, seen=None, **config):
     pts, _, lab = _samples(meshes)
-    return CellConstraints(gripper, CellConfig(), table=TABLE, approach=np.array([0, 0, -1.0]),
+    return CellConstraints(gripper, CellConfig(**config), table=TABLE,
+                           approach=np.array([0, 0, -1.0]),
                            seen=seen, points=pts, labels=lab,
                            observed=np.ones(len(pts), dtype=bool),
                            masses=[(0.01, pts.mean(axis=0))] * len(meshes))

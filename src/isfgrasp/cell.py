@@ -3,8 +3,9 @@
 :func:`plan_cell` plans on the unsegmented cloud of one or more views (or on a mesh lying
 on a table, :func:`plan_on_table`). Data flow::
 
-    views (isfgrasp.views) -> preprocess_views: fused points, normals facing their camera
-      -> table plane (given, or RANSAC: tabletop.fit_plane); its points are not the part
+    views (isfgrasp.views) -> preprocess_views: fused and thinned points
+      -> table plane on them (given, or RANSAC: tabletop.fit_plane); its points are not the
+         part, and only the rest is cleaned, smoothed, and given normals facing its camera
       -> segments above the table (tabletop.segment), their hidden sides completed by
          reflection (tabletop.mirror_completion), mass and centre of mass per segment
       -> Planner (ISF etc.) on seen + completed points, with CellConstraints:
@@ -87,7 +88,7 @@ class CellConfig:
         Spacing of the poses tested along the path from the pre-grasp.
     path_clearance : float, metres
         On that path, before the grasp pose, every link of the open hand stays this far from
-        every point (at most 2 mm): a finger that grazes a part on the way down tips it over.
+        every point (at most 2 mm); 0: no point deeper than the collision tolerance.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -119,7 +120,7 @@ class CellConfig:
     pregrasp_distance: float = 0.05
     open_margin: float = 0.01
     path_step: float = 0.0025
-    path_clearance: float = 0.001
+    path_clearance: float = 0.0
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -606,6 +607,7 @@ class Observation:
     segments: list[dict[str, Any]]
     seen: SeenSpace
     viewpoints: list[Array]
+    views_cpu_s: float = 0.0  # CPU seconds of fusing, thinning, finding the table, cleaning
 
     @property
     def masses(self) -> list[tuple[float, Array]]:
@@ -629,10 +631,24 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     if not views:
         raise ObjectFormatError("no view given.", field="views", fix="give one or more clouds.")
     pc = cfg.plan
-    prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop)
     eyes = [np.asarray(v.viewpoint, dtype=np.float64) for v in views]
+    found: list[Array | None] = []
+
+    def above_table(thinned: Array) -> NDArray[np.bool_]:
+        # the plane from the thinned points, then only what lies above it is cleaned and
+        # smoothed (the table is most of a view); 1 mm below the band keeps the
+        # neighbours of a part's lowest points
+        plane = _table(cfg, thinned, np.mean(eyes, axis=0), views)
+        found.append(plane)
+        if plane is None:
+            return np.ones(len(thinned), dtype=np.bool_)
+        return np.asarray(height(plane, thinned) > cfg.table_band - 0.001)
+
+    c_views = time.process_time()
+    prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop, select=above_table)
+    c_views = time.process_time() - c_views
     pts, nrm = prep.points, prep.normals
-    table = _table(cfg, pts, np.mean(eyes, axis=0), views)
+    table = found[0]
     keep = np.ones(len(pts), dtype=np.bool_)
     if table is not None:
         keep = height(table, pts) > cfg.table_band
@@ -687,7 +703,7 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
                     pc.density, ", ".join(f"{s['mass_kg'] * 1e3:.1f}" for s in seg_info))
     return Observation(table, np.ascontiguousarray(np.concatenate(comp_p)),
                        np.ascontiguousarray(np.concatenate(comp_n)), np.concatenate(comp_l),
-                       np.concatenate(observed), seg_info, seen, eyes)
+                       np.concatenate(observed), seg_info, seen, eyes, c_views)
 
 
 def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None = None
@@ -715,7 +731,8 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
     # CPU seconds of this process beside the wall times: on a loaded machine they say
     # what one core needs
     timing = {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"],
-              "observe_cpu_s": c_obs - c0, "preprocess_cpu_s": c_prep - c0,
+              "views_cpu_s": obs.views_cpu_s, "observe_cpu_s": c_obs - c0,
+              "preprocess_cpu_s": c_prep - c0,
               "plan_cpu_s": time.process_time() - c_prep}
     result = replace(result, grasps=_rank(result, cfg), timing=timing)
     poses = [None if v.camera2world is None else np.asarray(v.camera2world) for v in views]

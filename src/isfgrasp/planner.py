@@ -359,13 +359,19 @@ class Planner:
                    sample: int = -1, keep_start: bool = False) -> Grasp:
         """ISF from ``start`` then :meth:`evaluate`. With ``keep_start`` (a start that is a
         grasp candidate of its own, such as an antipodal seed) the start is settled and
-        evaluated as well, and the better of the two is returned (:func:`_preferred`)."""
+        evaluated as well; when it is executable with every finger covering
+        ``preferred_coverage`` it is returned, else the better of it and the ISF result
+        (:func:`_preferred`)."""
         g = self.gripper
         fit = isf(scene.index, g, scene.fingers, start, q0, self.config.fit)
         if keep_start:
             alt = self._constrained(scene, start, q0, fit, cluster, sample)
-            if not fit.enough_pairs or not np.isfinite(fit.error):
-                return alt
+            cfg = self.config
+            if not fit.enough_pairs or not np.isfinite(fit.error) or (
+                    alt.executable(cfg.min_coverage,
+                                   max_hold_force=cfg.grip_force / cfg.hold_safety)
+                    and bool(np.all(alt.coverage >= cfg.preferred_coverage))):
+                return alt  # the seed itself is a covering grasp: ISF's result is not needed
             grasp = self._constrained(scene, fit.gripper2object, fit.joints, fit, cluster,
                                       sample)
             return _preferred(grasp, alt, self.config)

@@ -9,6 +9,7 @@ argument or the PCD ``VIEWPOINT`` header) or in the camera frame (with the camer
 :func:`preprocess_views` fuses several views into one :class:`CloudPrep`:
 
 1. crop to a box (optional) and thin with :func:`isfgrasp.objects.voxel_downsample`;
+   keep only the points a ``select`` hook chooses (optional);
 2. statistical outlier removal: a point whose mean distance to its ``outlier_k`` nearest
    neighbours exceeds the mean of that figure over the cloud by ``outlier_std`` standard
    deviations (PCL's filter of the same name) and that has fewer than ``outlier_k / 4``
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -309,6 +310,7 @@ def preprocess_views(
     outlier_std: float = 2.0,
     smooth: bool = True,
     k_normals: int = 20,
+    select: Callable[[Array], NDArray[np.bool_]] | None = None,
 ) -> CloudPrep:
     """Fuse, thin, clean, smooth and orient views (see the module docstring).
 
@@ -327,6 +329,10 @@ def preprocess_views(
         Project points onto their local PCA plane.
     k_normals : int
         Neighbours of the PCA planes.
+    select : callable, optional
+        Given the thinned points ``(n, 3)``, a mask of those to keep; the rest are dropped
+        before the outlier test and the smoothing (the robot cell drops the support
+        plane's points here: they are most of a view and none of the part).
 
     Raises
     ------
@@ -366,6 +372,13 @@ def preprocess_views(
         raise ObjectFormatError(f"only {len(points)} points are left after cropping.",
                                 path=where, field="crop",
                                 fix="widen the crop box or check the views' frame.")
+    if select is not None:
+        chosen = np.flatnonzero(np.asarray(select(points), dtype=np.bool_))
+        points, view_index = points[chosen], view_index[chosen]
+        given = None if given is None else given[chosen]
+        if len(points) < 3:
+            return CloudPrep(points=np.zeros((0, 3)), normals=np.zeros((0, 3)),
+                             view_index=np.zeros(0, dtype=np.int64), spacing=float(spacing))
     k = max(int(outlier_k), int(k_normals)) + 1
     radius = _RADIUS * spacing
     idx, dist = neighbours(points, radius, k)
