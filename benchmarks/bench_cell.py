@@ -13,7 +13,8 @@ with :func:`isfgrasp.cell.plan_cell` (``groove-y10``, 60 samples, seed 0, the ta
 Beside them, what the geometry allows: the whole mesh in the same pose planned with
 :func:`isfgrasp.cell.plan_on_table`. The top-1 grasp of each is executed in MuJoCo
 (:mod:`isfgrasp.sim.cell`: pre-grasp, straight approach, close at 10 N, lift 10 cm) on the
-true mesh, its decomposition kept exact near all the top grasps of that part.
+true mesh (decimated to 5,000 triangles when it has more; the deviation is reported), its
+decomposition kept exact near all the top grasps of that part.
 
 Clutter: ``--scenes`` scenes of 3-5 parts drawn (seeded) from the objects, dropped and
 picked with :func:`isfgrasp.sim.pick.pick` with one and with two cameras: parts cleared,
@@ -86,6 +87,26 @@ def resting_pose(mesh: Any) -> np.ndarray:
     return make_pose(np.eye(3), [-c[0], -c[1], -v[:, 2].min()]) @ T
 
 
+SIM_FACES = 5000
+
+
+def sim_geometry(mesh: Any) -> tuple[Any, float]:
+    """The mesh the simulation collides with: the true mesh, decimated (quadric, in the
+    part's own frame) to ``SIM_FACES`` triangles when it has more (the exact decomposition
+    near the grasps costs minutes per thousand triangles), and the largest distance of
+    the true surface from it (mm, 20,000 samples each way)."""
+    if len(mesh.faces) <= SIM_FACES:
+        return mesh, 0.0
+    import trimesh
+
+    dec = mesh.simplify_quadric_decimation(face_count=SIM_FACES)
+    a, _ = trimesh.sample.sample_surface(mesh, 5000, seed=0)
+    b, _ = trimesh.sample.sample_surface(dec, 5000, seed=0)
+    _, d1, _ = trimesh.proximity.closest_point(dec, a)
+    _, d2, _ = trimesh.proximity.closest_point(mesh, b)
+    return dec, 1e3 * float(max(np.max(d1), np.max(d2)))
+
+
 def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
     t = plan.timing
     info = {"preprocess_s": t.get("preprocess_s"), "plan_s": t.get("plan_s"),
@@ -103,12 +124,13 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
            samples: int) -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
+    sim_mesh, dev_mm = sim_geometry(mesh)
     P0 = resting_pose(mesh)
     # settled by physics (the part decomposed whole, as the pick run does): a stable pose
     # of the triangle mesh need not be one of the simulated part (a toy car rocks on its
     # wheels); the settled pose is the truth the cameras see and the hand meets
     t0 = time.perf_counter()
-    whole = CellSim(build_cell_model(gripper, [mesh]))
+    whole = CellSim(build_cell_model(gripper, [sim_mesh]))
     whole.set_part_pose(0, P0)
     settle_s = whole.settle(max_time=3.0)
     P = whole.part_pose(0)
@@ -143,8 +165,8 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     poses = [Pinv @ g.gripper2table for g in grasps if g is not None]
     qs = [g.joints for g in grasps if g is not None]
     t0 = time.perf_counter()
-    region, free = grasp_space(gripper, mesh, poses, qs) if poses else (None, None)
-    cm = build_cell_model(gripper, [mesh], regions=[region], frees=[free])
+    region, free = grasp_space(gripper, sim_mesh, poses, qs) if poses else (None, None)
+    cm = build_cell_model(gripper, [sim_mesh], regions=[region], frees=[free])
     model_s = time.perf_counter() - t0
     rest = CellSim(cm)
     rest.set_part_pose(0, P)
@@ -169,6 +191,8 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
             "height_mm": float(posed.bounds[1, 2] * 1e3),
             "footprint_mm": [float(x * 1e3) for x in posed.extents[:2]],
             "fill_mm": d.fill_m * 1e3, "decomposition": d.method, "runs": runs,
+            "sim_faces": len(sim_mesh.faces), "faces": len(mesh.faces),
+            "sim_mesh_deviation_mm": dev_mm,
             "settle": {"simulated_s": settle_s, "moved_mm": settle_mm, "moved_deg": settle_deg,
                        "wall_s": settle_wall}}
 
