@@ -30,7 +30,7 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .._progress import log as progress
 from ._deps import require_coacd
@@ -543,6 +543,8 @@ def _shell(mesh: trimesh.Trimesh, probe: _SurfaceProbe, parts: list[tuple[Array,
     tree = KDTree(whole)
     free = probe.free
     free_tree = KDTree(free) if free is not None else None
+    # a point inside a prism lies within its top's reach plus its depth of the top's centre
+    free_balls = cKDTree(free) if free is not None else None
     centres = tops.mean(axis=1)
     reach = np.linalg.norm(tops - centres[:, None, :], axis=2).max(axis=1)
     for _ in range(8):
@@ -555,9 +557,13 @@ def _shell(mesh: trimesh.Trimesh, probe: _SurfaceProbe, parts: list[tuple[Array,
         if free is not None and free_tree is not None:
             # a prism must not reach into the gripper's space either
             near, _ = free_tree.query(centres, k=1)
+            assert free_balls is not None
             for t in np.flatnonzero(~bad & (near.reshape(-1) < reach + depth)):
                 pr = _hull_of(np.vstack([tops[t], tops[t] - depth[t] * down[t]]))
-                if pr is not None and _intrusion(pr, free) > 0.5 * max_fill:
+                if pr is None:
+                    continue
+                close = free_balls.query_ball_point(centres[t], float(reach[t] + depth[t]))
+                if close and _intrusion(pr, free[np.asarray(close)]) > 0.5 * max_fill:
                     bad[t] = True
         bad &= depth > probe.spacing
         if not bad.any():
