@@ -39,7 +39,7 @@ from .frames import exp_so3
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .objects import ObjectData, PreparedObject, prepare_object
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
-from .seeds import SeedPool, antipodal_seeds, jaw_reach
+from .seeds import SeedPool
 from .tabletop import (
     fit_plane,
     height,
@@ -88,7 +88,8 @@ class CellConfig:
         Spacing of the poses tested along the path from the pre-grasp.
     path_clearance : float, metres
         On that path, before the grasp pose, every link of the open hand stays this far from
-        every point (at most 2 mm); 0: no point deeper than the collision tolerance.
+        every point (at most 2 mm); 0: no point inside a link there (the collision
+        tolerance applies at the grasp pose only).
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -329,8 +330,9 @@ class CellConstraints:
         hulls = [np.asarray(gripper.link_meshes[n].convex_hull.vertices) for n in geo.names]
         self._verts = np.concatenate(hulls)
         self._vert_link = np.concatenate([np.full(len(h), i) for i, h in enumerate(hulls)])
-        self._reach = jaw_reach(gripper) if table is not None else None
-        self._seeds: SeedPool | None = None
+        self._seeds = (None if table is None else
+                       SeedPool(gripper, plane=table, seed=config.plan.seed,
+                                clearance=config.table_clearance))
 
     # -- planner hooks
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array:
@@ -356,15 +358,10 @@ class CellConstraints:
               ) -> tuple[Array, Array] | None:
         """An antipodal seed (pose, joints) near the sampled cluster's centre, drawn with
         probability ``seed_share`` (``None``: the planner's own start)."""
-        if self._reach is None or self.table is None or rng.random() >= self.config.seed_share:
+        if (self._seeds is None or self._seeds.reach is None
+                or rng.random() >= self.config.seed_share):
             return None
-        if self._seeds is None or self._seeds.scene is not scene:
-            poses, joints = antipodal_seeds(
-                scene.prepared.points, scene.prepared.normals, self.table, self.gripper,
-                self._reach, np.random.default_rng([self.config.plan.seed, 2]),
-                clearance=self.config.table_clearance)
-            self._seeds = SeedPool(scene, self.gripper, poses, joints)
-        return self._seeds.draw(cluster, rng)
+        return self._seeds.draw(scene, cluster, rng)
 
     def place_start(self, gripper2object: Array, q: Array) -> Array:
         """With a table, move a start pose along the table normal so that the hand's

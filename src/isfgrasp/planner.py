@@ -361,20 +361,17 @@ class Planner:
         grasp candidate of its own, such as an antipodal seed) the start is settled and
         evaluated as well; when it is executable with every finger covering
         ``preferred_coverage`` it is returned, else the better of it and the ISF result
-        (:func:`_preferred`)."""
+        (:func:`_evaluation_key`)."""
         g = self.gripper
         fit = isf(scene.index, g, scene.fingers, start, q0, self.config.fit)
         if keep_start:
             alt = self._constrained(scene, start, q0, fit, cluster, sample)
-            cfg = self.config
-            if not fit.enough_pairs or not np.isfinite(fit.error) or (
-                    alt.executable(cfg.min_coverage,
-                                   max_hold_force=cfg.grip_force / cfg.hold_safety)
-                    and bool(np.all(alt.coverage >= cfg.preferred_coverage))):
+            alt_key = _evaluation_key(alt, self.config)
+            if not fit.enough_pairs or not np.isfinite(fit.error) or not any(alt_key[:3]):
                 return alt  # the seed itself is a covering grasp: ISF's result is not needed
             grasp = self._constrained(scene, fit.gripper2object, fit.joints, fit, cluster,
                                       sample)
-            return _preferred(grasp, alt, self.config)
+            return grasp if _evaluation_key(grasp, self.config) <= alt_key else alt
         if not fit.enough_pairs or not np.isfinite(fit.error):
             tau = self.config.score_truncation
             return Grasp(fit.gripper2object, fit.joints, g.width(fit.joints), float("inf"), 0.0,
@@ -453,17 +450,11 @@ class Planner:
         cfg = self.config
         if cfg.seed_starts <= 0 or rng.random() >= cfg.seed_starts:
             return None
-        if self._pool is None or self._pool.scene is not scene:
-            from .seeds import SeedPool, antipodal_seeds, jaw_reach
+        if self._pool is None:
+            from .seeds import SeedPool
 
-            reach = jaw_reach(self.gripper)
-            if reach is None:
-                return None
-            poses, joints = antipodal_seeds(scene.prepared.points, scene.prepared.normals,
-                                            None, self.gripper, reach,
-                                            np.random.default_rng([cfg.seed, 2]))
-            self._pool = SeedPool(scene, self.gripper, poses, joints)
-        return self._pool.draw(cluster, rng)
+            self._pool = SeedPool(self.gripper, plane=None, seed=cfg.seed)
+        return self._pool.draw(scene, cluster, rng)
 
     def _pick_start(self, scene: Scene, centre: Array, rotations: Array, contact_centre: Array,
                     q0: Array) -> Array:
@@ -523,9 +514,9 @@ class Planner:
             u, v = rng_s.random(2)
             own = (self.constraints.start(scene, k, rng_c) if self.constraints is not None
                    else self._seed(scene, k, rng_c))
+            q_start = q0
             if own is not None:
-                grasp = self.run_sample(scene, own[0], own[1], cluster=k, sample=i,
-                                        keep_start=True)
+                start, q_start = own
             elif closing is not None and patch is not None and k in best and u < cfg.local_starts:
                 b = best[k]
                 c_obj = b.gripper2object[:3, :3] @ g.contact_center(b.joints) \
@@ -537,8 +528,8 @@ class Planner:
                 start = self._pick_start(scene, scene.centres[k], rots, centre0, q0)
             else:
                 start = self._pick_start(scene, scene.centres[k], rotations[i], centre0, q0)
-            if own is None:
-                grasp = self.run_sample(scene, start, q0, cluster=k, sample=i)
+            grasp = self.run_sample(scene, start, q_start, cluster=k, sample=i,
+                                    keep_start=own is not None)
             if (grasp.collision_free and np.all(grasp.coverage > 0)
                     and (k not in best or _better(grasp, best[k], cfg.preferred_coverage))):
                 if cfg.refit and self.constraints is None:
@@ -559,17 +550,13 @@ class Planner:
                           cfg, scene)
 
 
-def _preferred(a: Grasp, b: Grasp, cfg: PlanConfig) -> Grasp:
-    """Of two evaluations of one sample: the executable one, else the collision-free one,
-    else (and among equals) the one of lower contact score."""
-    hold = cfg.grip_force / cfg.hold_safety
-
-    def key(g: Grasp) -> tuple[bool, bool, bool, float]:
-        return (not g.executable(cfg.min_coverage, max_hold_force=hold),
-                not g.collision_free,
-                not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.contact_score)
-
-    return a if key(a) <= key(b) else b
+def _evaluation_key(g: Grasp, cfg: PlanConfig) -> tuple[bool, bool, bool, float]:
+    """Order of two evaluations of one sample, least first: executable, then
+    collision-free, then covering ``preferred_coverage`` with every finger, then lower
+    contact score."""
+    return (not g.executable(cfg.min_coverage, max_hold_force=cfg.grip_force / cfg.hold_safety),
+            not g.collision_free,
+            not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.contact_score)
 
 
 def _better(a: Grasp, b: Grasp, preferred_coverage: float) -> bool:

@@ -204,27 +204,51 @@ def _local_axis(tree: KDTree, pts: Array, nrm: Array, p: Array, d: Array, radius
 
 
 class SeedPool:
-    """Seeds of one scene by nearest cluster centre; a seed whose open hand collides with
-    the part at the start is skipped when drawn (checked then, not for every seed)."""
+    """The seeds of ``gripper`` on the planner's current scene, by nearest cluster centre,
+    computed when a scene is first drawn from (``plane``, ``seed``, ``clearance``: see
+    :func:`antipodal_seeds`). A seed whose open hand collides with the part at the start is
+    skipped when drawn (checked then, not for every seed). ``reach`` is None (and nothing
+    is drawn) for a gripper without two fingers."""
 
-    def __init__(self, scene: Scene, gripper: Gripper, poses: Array, joints: Array) -> None:
-        self.scene = scene
-        self.poses, self.joints = poses, joints
+    def __init__(self, gripper: Gripper, *, plane: Array | None, seed: int,
+                 clearance: float = 0.001) -> None:
+        self.gripper = gripper
+        self.plane = plane
+        self.seed = seed
+        self.clearance = clearance
+        self.reach = jaw_reach(gripper)
+        self.scene: Scene | None = None
+        self.poses = np.zeros((0, 4, 4))
+        self.joints = np.zeros((0, len(gripper.lower)))
         self.by_cluster: dict[int, list[int]] = {}
-        if len(poses):
-            mids = np.stack([T[:3, :3] @ gripper.contact_center(q) + T[:3, 3]
-                             for T, q in zip(poses, joints, strict=True)])
+
+    def _build(self, scene: Scene) -> None:
+        assert self.reach is not None
+        g = self.gripper
+        self.scene = scene
+        self.poses, self.joints = antipodal_seeds(
+            scene.prepared.points, scene.prepared.normals, self.plane, g, self.reach,
+            np.random.default_rng([self.seed, 2]), clearance=self.clearance)
+        self.by_cluster = {}
+        if len(self.poses):
+            mids = np.stack([T[:3, :3] @ g.contact_center(q) + T[:3, 3]
+                             for T, q in zip(self.poses, self.joints, strict=True)])
             _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
             for i, c in enumerate(np.asarray(near).ravel().tolist()):
                 self.by_cluster.setdefault(int(c), []).append(i)
 
-    def draw(self, cluster: int, rng: np.random.Generator) -> tuple[Array, Array] | None:
-        """A seed of ``cluster`` not drawn before whose start is collision-free (None when
-        it has none left)."""
+    def draw(self, scene: Scene, cluster: int, rng: np.random.Generator
+             ) -> tuple[Array, Array] | None:
+        """A seed of ``cluster`` on ``scene`` not drawn before whose start is
+        collision-free (None when it has none left)."""
+        if self.reach is None:
+            return None
+        if self.scene is not scene:
+            self._build(scene)
         left = self.by_cluster.get(cluster)
         while left:
             i = left.pop(int(rng.integers(len(left))))
-            if not self.scene.collider.check(self.poses[i], self.joints[i]).collision:
+            if not scene.collider.check(self.poses[i], self.joints[i]).collision:
                 return self.poses[i].copy(), self.joints[i].copy()
         return None
 
