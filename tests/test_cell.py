@@ -9,6 +9,7 @@ import jsonschema
 import numpy as np
 import pytest
 import trimesh
+from pykdtree.kdtree import KDTree
 
 from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.camera import orbit_camera, render_depth, write_view
@@ -257,3 +258,43 @@ def _constraints(gripper, meshes, seen=None, **config):
                            seen=seen, points=pts, labels=lab,
                            observed=np.ones(len(pts), dtype=bool),
                            masses=[(0.01, pts.mean(axis=0))] * len(meshes))
+
+
+def _lying_cylinder(r: float = 0.010, length: float = 0.08) -> trimesh.Trimesh:
+    cyl = trimesh.creation.cylinder(radius=r, height=length, sections=96)
+    cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    cyl.apply_translation([0, 0, r])
+    return cyl
+
+
+def test_ridge_completion_puts_the_far_side_of_a_lying_cylinder_on_it() -> None:
+    """A cylinder (R 10 mm) lying along x, seen by one camera across it: the completed
+    hidden side lies on the true surface (closed form |sqrt(y^2 + (z-R)^2) - R|) and covers
+    most of the far side the camera did not see, 3-12 mm up, where a jaw takes it."""
+    r = 0.010
+    cyl = _lying_cylinder(r)
+    ob = observe([view([cyl, table_mesh()], 90.0, size=(640, 480))],
+                 CellConfig(table=TABLE, completion="ridge"))
+    done = ob.points[~ob.observed]
+    err = np.abs(np.hypot(done[:, 1], done[:, 2] - r) - r)
+    assert len(done) > 200
+    assert np.median(err) < 0.0006 and np.percentile(err, 95) < 0.0015
+    pts, _ = trimesh.sample.sample_surface_even(cyl, 6000, seed=1)
+    far = pts[(ob.seen.excess(pts) > 0.003) & (pts[:, 2] > 0.003) & (pts[:, 2] < 0.012)
+              & (np.abs(pts[:, 0]) < 0.03)]
+    assert len(far) > 300
+    d, _ = KDTree(done).query(far, k=1)
+    assert np.mean(d < 0.002) > 0.5
+
+
+def test_ridge_completion_adds_no_wall_inside_a_part_seen_end_on() -> None:
+    """Seen along its axis the cylinder's top runs beyond the 4 cm window: that
+    cross-section has no middle, and the end cap is not reflected into the part (what is
+    completed lies within 2 mm of the surface)."""
+    r = 0.010
+    ob = observe([view([_lying_cylinder(r), table_mesh()], 0.0, size=(640, 480))],
+                 CellConfig(table=TABLE, completion="ridge"))
+    done = ob.points[~ob.observed]
+    err = np.abs(np.hypot(done[:, 1], done[:, 2] - r) - r)
+    inside_ends = np.abs(done[:, 0]) < 0.038
+    assert np.all(err[inside_ends] < 0.002)

@@ -37,7 +37,7 @@ from pykdtree.kdtree import KDTree
 from .errors import InputError, ObjectFormatError
 from .frames import exp_so3
 from .hold import GRAVITY, finger_contacts, required_grip_force
-from .objects import ObjectData, PreparedObject, prepare_object
+from .objects import ObjectData, PreparedObject, prepare_object, voxel_downsample
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
 from .seeds import SeedPool
 from .tabletop import (
@@ -45,6 +45,7 @@ from .tabletop import (
     height,
     mirror_completion,
     plane_from_coefficients,
+    ridge_completion,
     segment,
     segment_mass,
 )
@@ -102,6 +103,11 @@ class CellConfig:
     min_segment_points : int
     complete : bool
         Complete each part's hidden side by reflection (clouds).
+    completion : str
+        How: ``"mirror"`` (one vertical plane for the whole part,
+        :func:`isfgrasp.tabletop.mirror_completion`), ``"ridge"`` (each cross-section about
+        its own ridge, :func:`isfgrasp.tabletop.ridge_completion`) or ``"both"`` (their
+        union, thinned to the spacing).
     seed_share : float
         With a table and two fingers, the share of samples that start from an antipodal
         seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across a local
@@ -130,6 +136,7 @@ class CellConfig:
     start_height: float | None = None
     start_drop: float = 0.005
     complete: bool = True
+    completion: str = "ridge"
     seed_share: float = 0.75
 
     def validate(self) -> None:
@@ -145,6 +152,7 @@ class CellConfig:
             ("segment_distance", self.segment_distance > 0),
             ("min_segment_points", self.min_segment_points >= 1),
             ("seed_share", 0 <= self.seed_share <= 1),
+            ("completion", self.completion in ("mirror", "ridge", "both")),
         ]
         for name, ok in checks:
             if not ok:
@@ -684,8 +692,7 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
         sp, sn = obj_pts[lab == s], obj_nrm[lab == s]
         cp, cn, contra = (np.zeros((0, 3)), np.zeros((0, 3)), 1.0)
         if cfg.complete and table is not None:
-            cp, cn, contra = mirror_completion(sp, sn, table, seen, spacing=pc.spacing,
-                                               tolerance=cfg.unseen_tolerance, seed=pc.seed)
+            cp, cn, contra = _complete(sp, sn, table, seen, cfg)
         comp_p.append(cp)
         comp_n.append(cn)
         comp_l.append(np.full(len(cp), s, dtype=np.int64))
@@ -770,6 +777,29 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
              "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,
              "centroid": prepared.points.mean(axis=0)}]
     return CellPlan(result, plane, info, [], approach, cfg, dict(result.timing))
+
+
+def _complete(sp: Array, sn: Array, table: Array, seen: SeenSpace, cfg: CellConfig
+              ) -> tuple[Array, Array, float]:
+    """One segment's hidden side (``CellConfig.completion``): points, normals and the
+    mirror plane's contradiction (1 without a mirror)."""
+    pc = cfg.plan
+    parts_p, parts_n, contra = [], [], 1.0
+    if cfg.completion in ("mirror", "both"):
+        mp, mn, contra = mirror_completion(sp, sn, table, seen, spacing=pc.spacing,
+                                           tolerance=cfg.unseen_tolerance, seed=pc.seed)
+        parts_p.append(mp)
+        parts_n.append(mn)
+    if cfg.completion in ("ridge", "both"):
+        rp, rn = ridge_completion(sp, sn, table, seen, spacing=pc.spacing,
+                                  tolerance=cfg.unseen_tolerance)
+        parts_p.append(rp)
+        parts_n.append(rn)
+    cp, cn = np.concatenate(parts_p), np.concatenate(parts_n)
+    if len(parts_p) > 1 and len(cp):
+        idx = voxel_downsample(cp, pc.spacing, cn)
+        cp, cn = cp[idx], cn[idx]
+    return np.ascontiguousarray(cp), np.ascontiguousarray(cn), contra
 
 
 def _segment_mass(points: Array, table: Array | None, pc: PlanConfig) -> tuple[float, Array]:

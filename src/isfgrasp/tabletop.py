@@ -35,7 +35,7 @@ from .errors import ObjectFormatError
 from .visibility import SeenSpace
 
 __all__ = ["fit_plane", "plane_from_coefficients", "Segments", "segment", "mirror_completion",
-           "segment_mass", "height"]
+           "ridge_completion", "segment_mass", "height"]
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -156,7 +156,7 @@ def segment(points: Array, *, distance: float = 0.004, min_points: int = 50) -> 
 
 def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
                       spacing: float, tolerance: float = 0.002, angles: int = 36,
-                      max_points: int = 600, min_hidden: float = 0.25, seed: int = 0
+                      max_points: int = 600, min_hidden: float = 0.1, seed: int = 0
                       ) -> tuple[Array, Array, float]:
     """The hidden side of one part: ``(points, normals, contradiction)`` of its seen points
     reflected about the best vertical plane, keeping only reflections that land where the
@@ -182,6 +182,7 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     a /= np.linalg.norm(a)
     b = np.cross(up, a)
     best = (np.inf, np.inf, None, 0.0)
+    tree = KDTree(pts)
     for t in np.linspace(0.0, np.pi, angles, endpoint=False):
         u = np.cos(t) * a + np.sin(t) * b
         s = sub @ u
@@ -190,9 +191,12 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
         half = 0.5 * (hi - lo)
         offsets = np.arange(lo, hi + half + spacing, spacing)
         refl = sub[None, :, :] - 2.0 * (s[None, :, None] - offsets[:, None, None]) * u
-        ex = seen.excess(refl.reshape(-1, 3)).reshape(len(offsets), -1)
+        flat = refl.reshape(-1, 3)
+        ex = seen.excess(flat).reshape(len(offsets), -1)
+        near, _ = tree.query(flat, k=1)
+        new = np.asarray(near).reshape(len(offsets), -1) > 2.5 * spacing
         free = (ex < -tolerance).mean(axis=1)
-        hidden = (ex > tolerance).mean(axis=1)
+        hidden = ((ex > tolerance) & new).mean(axis=1)
         # a plane that maps the seen side onto itself (a part symmetric about it) completes
         # nothing: it must put at least ``min_hidden`` of the reflections where no camera saw
         score = free + (hidden < min_hidden)
@@ -213,6 +217,72 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
         keep[idx[np.asarray(d).ravel() < 2.5 * spacing]] = False
     return (np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep]),
             float(best[0]))
+
+
+def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
+                     spacing: float, tolerance: float = 0.002, max_width: float = 0.04,
+                     slab: float = 0.0015, min_tilt: float = 0.3, top_band: float = 0.001
+                     ) -> tuple[Array, Array]:
+    """The hidden side of one part by local symmetry: ``(points, normals)``.
+
+    A camera above a part lying on a table sees its top and its near side; the far side,
+    where a jaw closing across the part puts its other finger, is hidden. Each seen point
+    whose normal has a horizontal part (more than ``min_tilt``) is reflected about the
+    vertical plane through the middle of its cross-section's top: the seen points within
+    ``slab`` of the vertical plane along that horizontal part, at most ``max_width``
+    inward, and within ``top_band`` of the highest of them (a top that reaches that far
+    has no middle and is skipped). The part is taken to be symmetric about its ridge
+    there, as a shaft, a handle or a body is. Unlike one plane for the whole part
+    (:func:`mirror_completion`) this follows a curved or tapering part. A reflection is
+    kept where the cameras did not see free space (``tolerance``), above the table, and
+    not within ``2.5 spacing`` of a seen point.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    empty = np.zeros((0, 3)), np.zeros((0, 3))
+    if len(pts) < 10:
+        return empty
+    up = np.asarray(plane[:3], dtype=np.float64)
+    h = height(plane, pts)
+    horiz = nrm - (nrm @ up)[:, None] * up
+    hn = np.linalg.norm(horiz, axis=1)
+    src = np.flatnonzero(hn > min_tilt)
+    if not len(src):
+        return empty
+    d = horiz[src] / hn[src, None]  # outward, horizontal
+    side = np.cross(up, d)  # horizontal, across the cross-section's plane
+    out_p, out_n = [], []
+    for a in range(0, len(src), 256):
+        b = min(len(src), a + 256)
+        rel = pts[None, :, :] - pts[src[a:b], None, :]
+        inward = -np.einsum("mnk,mk->mn", rel, d[a:b])
+        across = np.abs(np.einsum("mnk,mk->mn", rel, side[a:b]))
+        inside = (inward >= 0.0) & (inward <= max_width) & (across <= slab)
+        hh = np.where(inside, h[None, :], -np.inf)
+        # the ridge: the middle of the cross-section's top (within ``top_band`` of its
+        # highest point: a flat top's middle, not its noisiest point)
+        crest = inside & (hh >= hh.max(axis=1, keepdims=True) - top_band)
+        c_far = np.where(crest, inward, -np.inf).max(axis=1)
+        ridge = 0.5 * (np.where(crest, inward, np.inf).min(axis=1) + c_far)
+        # a point on the ridge maps onto itself; a top that runs to the window's end (a
+        # cross-section along a long part) has no middle
+        ok = (ridge > 0.5 * spacing) & (c_far < max_width - 2.0 * spacing)
+        m = np.flatnonzero(ok)
+        if not len(m):
+            continue
+        i = src[a:b][m]
+        dd = d[a:b][m]
+        out_p.append(pts[i] - 2.0 * ridge[m, None] * dd)
+        out_n.append(nrm[i] - 2.0 * np.einsum("ij,ij->i", nrm[i], dd)[:, None] * dd)
+    if not out_p:
+        return empty
+    rp, rn = np.concatenate(out_p), np.concatenate(out_n)
+    keep = ~seen.free(rp, tolerance=tolerance) & (height(plane, rp) > 0)
+    if keep.any():
+        dist, _ = KDTree(pts).query(rp[keep], k=1)
+        idx = np.flatnonzero(keep)
+        keep[idx[np.asarray(dist).ravel() < 2.5 * spacing]] = False
+    return np.ascontiguousarray(rp[keep]), np.ascontiguousarray(rn[keep])
 
 
 def segment_mass(points: Array, plane: Array, *, density: float, low_share: float = 0.25
