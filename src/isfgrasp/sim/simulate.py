@@ -390,7 +390,10 @@ def simulate_grasps(
                 raise InputError(f"joints {sorted(joints)} do not match the gripper's "
                                  f"{sorted(names)}.")
             q = np.array([float(joints[n]) for n in g.joint_names])
-            setup = setup_grasp(sm, e.get("pose"), q, config=cfg, object2world=object2world)
+            raw_pose = e.get("pose")
+            if raw_pose is None:
+                raise InputError("the grasp has no pose.")
+            setup = setup_grasp(sm, raw_pose, q, config=cfg, object2world=object2world)
         except InputError as exc:  # one bad grasp entry must not stop the report
             lift = _failed(f"cannot simulate: {exc}", len(g.fingers))
         else:
