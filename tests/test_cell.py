@@ -207,6 +207,15 @@ def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> Non
     for g in doc["grasps"]:
         assert np.asarray(g["pregrasp_pose"]).shape == (4, 4)
         assert set(g["contact_seen"]) == {"finger_left", "finger_right"}
+    assert doc["scene"]["completion"] == "ridge"
+    assert doc["scene"]["segments"][0]["completed_points"] > 0
+    out2 = tmp_path / "g2.json"
+    assert main(["plan", str(pcd), "--gripper", "groove-r10", "--viewpoint", *vp,
+                 "--table", "auto", "--samples", "4", "--completion", "none",
+                 "-o", str(out2)]) == 0
+    doc2 = json.loads(out2.read_text())
+    assert doc2["scene"]["completion"] == "none"
+    assert doc2["scene"]["segments"][0]["completed_points"] == 0
 
 
 def test_cli_bad_clouds_exit_2_with_one_line(tmp_path: Path,

@@ -260,6 +260,8 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "unseen": cfg.unseen,
         "unseen_tolerance_m": cfg.unseen_tolerance,
         "table_clearance_m": cfg.table_clearance,
+        "completion": (cfg.completion if cfg.complete and plan.table is not None
+                       else "none"),
         "segments": [{"points": s["points"], "completed_points": s["completed_points"],
                       "mass_kg": float(s["mass_kg"]),
                       "centre_of_mass": [float(x) for x in s["com"]],

@@ -2,7 +2,8 @@
 
 ``plan`` runs here when it is given several files, or any of ``--table``, ``--approach``,
 ``--approach-cone``, ``--camera-pose``, ``--viewpoint``, ``--crop``, ``--unseen``,
-``--pregrasp-distance``; otherwise :mod:`isfgrasp.cli` plans on one object as before.
+``--pregrasp-distance``, ``--completion``; otherwise :mod:`isfgrasp.cli` plans on one
+object as before.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ if TYPE_CHECKING:
 NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
 
 CELL_OPTIONS = ("table", "approach", "approach_cone", "camera_pose", "viewpoint", "crop",
-                "unseen", "pregrasp_distance")
+                "unseen", "pregrasp_distance", "completion")
 
 
 def accept_negative_numbers(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +54,10 @@ def cell_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--unseen", choices=["allow", "reject"],
                    help="grasps entering space no camera saw free: ranked last and flagged "
                         "(allow, default) or dropped (reject)")
+    p.add_argument("--completion", choices=["ridge", "mirror", "both", "none"],
+                   help="how each part's hidden side is completed: each cross-section "
+                        "reflected about its ridge (ridge, default), one vertical mirror "
+                        "plane (mirror), their union (both), or not at all (none)")
     p.add_argument("--crop", type=float, nargs=6, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
                    help="workspace box, world frame, metres")
 
@@ -124,6 +129,10 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
         kw["pregrasp_distance"] = args.pregrasp_distance
     if args.unseen is not None:
         kw["unseen"] = args.unseen
+    if args.completion == "none":
+        kw["complete"] = False
+    elif args.completion is not None:
+        kw["completion"] = args.completion
     if args.crop is not None:
         kw["crop"] = (tuple(args.crop[:3]), tuple(args.crop[3:]))
     mesh_input = len(files) == 1 and files[0].suffix.lower() in MESH_SUFFIXES and \
