@@ -24,7 +24,7 @@ Writes ``benchmarks/results/cell.md`` and ``cell.json`` with the machine's load.
 
 Usage: ``python benchmarks/bench_cell.py [--shared ../shared] [--objects bunny,dragon]
 [--azimuths 0,90] [--samples 60] [--scenes 3] [--skip-single] [--skip-clutter]
-[--clutter-views 1,2] [--out DIR]``.
+[--clutter-views 1,2] [--completion ridge|mirror|both] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
 
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
-           samples: int) -> dict[str, Any]:
+           samples: int, completion: str = "ridge") -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
     sim_mesh, dev_mm = sim_geometry(mesh)
@@ -138,7 +138,8 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     settle_wall = time.perf_counter() - t0
     posed = mesh.copy()
     posed.apply_transform(P)
-    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0))
+    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0),
+                     completion=completion)
     runs: list[dict[str, Any]] = []
     grasps: list[ExecGrasp | None] = []
     for az in azimuths:
@@ -203,7 +204,8 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], samples: int, save: Any) -> list[dict[str, Any]]:
+            views: list[int], samples: int, save: Any, completion: str = "ridge"
+            ) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
@@ -214,7 +216,8 @@ def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: i
             t0 = time.perf_counter()
             report = pick(parts, gripper, views=v, seed=s,
                           cell_config=CellConfig(plan=PlanConfig(samples=samples, seed=s),
-                                                 table=(0.0, 0.0, 1.0, 0.0)))
+                                                 table=(0.0, 0.0, 1.0, 0.0),
+                                                 completion=completion))
             doc = pick_dict(report)
             doc["scene"] = s
             doc["views"] = v
@@ -311,6 +314,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=60)
     ap.add_argument("--scenes", type=int, default=3)
     ap.add_argument("--clutter-views", default="1,2")
+    ap.add_argument("--completion", default="ridge", choices=["ridge", "mirror", "both"])
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")
@@ -324,7 +328,7 @@ def main() -> None:
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
-                            "azimuths": azimuths,
+                            "azimuths": azimuths, "completion": args.completion,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
@@ -347,7 +351,7 @@ def main() -> None:
     if not args.skip_single:
         for obj in objects:
             try:
-                row = single(gripper, obj, shared, azimuths, args.samples)
+                row = single(gripper, obj, shared, azimuths, args.samples, args.completion)
             except Exception as exc:  # one object must not stop the benchmark
                 row = {"object": obj["name"], "error": f"{type(exc).__name__}: {exc}",
                        "runs": []}
@@ -357,7 +361,7 @@ def main() -> None:
     if not args.skip_clutter:
         clutter(gripper, objects, shared, args.scenes,
                 [int(v) for v in args.clutter_views.split(",")], args.samples,
-                lambda scenes: save("clutter", scenes))
+                lambda scenes: save("clutter", scenes), args.completion)
 
 
 if __name__ == "__main__":

@@ -490,3 +490,28 @@ def test_converged_means_converged_and_enough_pairs_is_separate(groove_y10,
     assert capped.enough_pairs and not capped.converged
     far = fitting.isf(index, g, fs, perturb(start, np.zeros(3), np.array([0.1, 0.0, 0.0])), q0)
     assert not far.enough_pairs and not far.converged
+
+
+def test_candidate_grid_is_exact_within_its_band() -> None:
+    """The grid's nearest sample equals a k-d tree's for every query within ``band`` of
+    the samples (the module's exactness claim), and stays close farther out."""
+    from scipy.spatial import cKDTree
+
+    from isfgrasp._nn import build_candidate_grid
+
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(1500, 3))
+    samples = 0.02 * u / np.linalg.norm(u, axis=1, keepdims=True)  # a 2 cm sphere
+    samples[:300] *= 0.5  # and an inner shell
+    band = 0.003
+    grid = build_candidate_grid(samples, margin=0.01, band=band)
+    q = samples[rng.integers(len(samples), size=20000)] + rng.normal(size=(20000, 3)) * 0.002
+    want, _ = cKDTree(samples).query(q)
+    _, got = grid.query(q, samples)
+    inside = want < band
+    assert inside.sum() > 15000
+    np.testing.assert_allclose(got[inside], want[inside], rtol=0, atol=1e-12)
+    far = q[~inside]
+    if len(far):
+        _, got_far = grid.query(far, samples)
+        assert np.all(got_far <= want[~inside] + 4 * grid.cell)

@@ -79,43 +79,47 @@ def build_candidate_grid(
     shape = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
     axes = [lo[i] + (np.arange(shape[i]) + 0.5) * cell for i in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    d_c, nearest = tree.query(centres, distance_upper_bound=band + cell)
-    near = np.flatnonzero(np.isfinite(d_c))
-    far = np.flatnonzero(~np.isfinite(d_c))
-    if len(far):
-        # far cells: a sample of the nearest occupied cell (distance transform), approximate
-        ijk = np.clip(np.floor((samples - lo) / cell).astype(np.int64), 0, shape - 1)
-        occupied = np.zeros(tuple(shape), dtype=bool)
-        occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-        owner = np.full(tuple(shape), -1, dtype=np.int64)
-        owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(samples))
-        _, idx = distance_transform_edt(~occupied, return_indices=True)
-        nearest_cell_owner = owner[idx[0], idx[1], idx[2]].reshape(-1)
-        nearest = np.asarray(nearest, dtype=np.int64).copy()
-        nearest[far] = nearest_cell_owner[far]
-        d_c = np.asarray(d_c).copy()
-    radius = d_c[near] + np.sqrt(3.0) * cell
-    counts = np.ones(len(centres), dtype=np.int64)
-    lists = tree.query_ball_point(centres[near], radius, return_sorted=False)
+    # every cell's nearest occupied cell (distance transform of the occupancy, in cells)
+    ijk = np.clip(np.floor((samples - lo) / cell).astype(np.int64), 0, shape - 1)
+    occupied = np.zeros(tuple(shape), dtype=bool)
+    occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+    owner = np.full(tuple(shape), -1, dtype=np.int64)
+    owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(samples))
+    edt, idx = distance_transform_edt(~occupied, return_indices=True)
+    nearest = owner[idx[0], idx[1], idx[2]].reshape(-1)  # far cells keep this one sample
+    # a sample within ``band + cell`` of a centre lies in a cell whose centre is within
+    # ``band + cell + (sqrt(3) / 2) cell`` of it: only those cells can be near
+    maybe = np.flatnonzero(edt.reshape(-1) * cell <= band + cell * (1.0 + 0.5 * np.sqrt(3.0))
+                           + 1e-12)
+    d_m, n_m = tree.query(centres[maybe], distance_upper_bound=band + cell)
+    hit = np.isfinite(d_m)
+    near = maybe[hit]
+    d_near = np.asarray(d_m)[hit]
+    nearest[near] = np.asarray(n_m, dtype=np.int64)[hit]
+    lists = tree.query_ball_point(centres[near], d_near + np.sqrt(3.0) * cell,
+                                  return_sorted=False)
     lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    counts = np.ones(len(centres), dtype=np.int64)
     counts[near] = lens
     start = np.zeros(len(centres) + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.empty(start[-1], dtype=np.int64)
-    index[start[:-1]] = nearest[: len(centres)]  # far cells: one candidate
+    cdist = np.empty(start[-1])
+    # far cells: one candidate; near cells: their lists sorted by distance to the centre,
+    # so a query can stop early
+    index[start[:-1]] = nearest
+    cdist[start[:-1]] = np.linalg.norm(samples[nearest] - centres, axis=1)
     if len(near):
         flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
                            count=int(lens.sum()))
-        pos = np.repeat(start[near], lens) + (
-            np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
-        )
-        index[pos] = flat
-    # sort each cell's list by distance to the cell centre, so a query can stop early
-    cell_of = np.repeat(np.arange(len(centres)), counts)
-    dist = np.linalg.norm(samples[index] - centres[cell_of], axis=1)
-    order = np.lexsort((dist, cell_of))
-    return CandidateGrid(lo, float(cell), shape, start, index[order], float(band),
-                         np.ascontiguousarray(dist[order]))
+        local = np.repeat(np.arange(len(near)), lens)
+        dist = np.linalg.norm(samples[flat] - centres[near][local], axis=1)
+        order = np.lexsort((dist, local))
+        pos = np.repeat(start[near], lens) + (np.arange(len(flat))
+                                              - np.repeat(np.cumsum(lens) - lens, lens))
+        index[pos] = flat[order]
+        cdist[pos] = dist[order]
+    return CandidateGrid(lo, float(cell), shape, start, index, float(band), cdist)
 
 
 @numba.njit(cache=True, inline="always")
