@@ -307,3 +307,28 @@ def test_ridge_completion_adds_no_wall_inside_a_part_seen_end_on() -> None:
     err = np.abs(np.hypot(done[:, 1], done[:, 2] - r) - r)
     inside_ends = np.abs(done[:, 0]) < 0.038
     assert np.all(err[inside_ends] < 0.002)
+
+
+def test_start_rotations_are_rotations_with_the_approach_in_the_cone(gripper) -> None:
+    """Every start orientation is a rotation whose approach axis lies in the cone about
+    the approach direction, the directions fill the cone's cap uniformly (the mean of
+    cos(angle) is the cap's, (1 + cos 45) / 2) and the roll about them is uniform."""
+    cfg = CellConfig(table=TABLE, approach_cone_deg=45.0)
+    cons = CellConstraints(gripper, cfg, table=TABLE, approach=np.array([0.0, 0.0, -1.0]),
+                           seen=None, points=np.zeros((1, 3)),
+                           labels=np.zeros(1, dtype=np.int64),
+                           observed=np.ones(1, dtype=np.bool_), masses=[(0.01, np.zeros(3))])
+    R = cons.start_rotations(np.random.default_rng(0), 4000)
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    axis = np.asarray(gripper.approach, dtype=np.float64)
+    a = R @ (axis / np.linalg.norm(axis))
+    cos = -a[:, 2]
+    assert cos.min() >= np.cos(np.radians(45.0)) - 1e-12
+    assert np.mean(cos) == pytest.approx((1 + np.cos(np.radians(45.0))) / 2, abs=0.01)
+    # the roll: the closing axis's direction about the approach, uniform on the circle
+    c = R @ np.array([1.0, 0.0, 0.0])
+    ang = np.arctan2(c[:, 1], c[:, 0])
+    hist, _ = np.histogram(ang, bins=8, range=(-np.pi, np.pi))
+    assert hist.min() > 0.8 * len(ang) / 8

@@ -296,6 +296,29 @@ def open_joints(gripper: Gripper, q: Array, margin: float) -> Array:
     return q + b * (target - q)
 
 
+def _axis_angle(k: Array, sin: Array, cos: Array) -> Array:
+    """Rotations ``(n, 3, 3)`` about unit axes ``k`` (n, 3) by the angles whose sines and
+    cosines are given (Rodrigues' formula)."""
+    K = np.zeros((len(k), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    return np.asarray(np.eye(3) + sin[:, None, None] * K
+                      + (1.0 - cos)[:, None, None] * (K @ K))
+
+
+def _rotations_between(a: Array, b: Array) -> Array:
+    """:func:`_rotation_between` of unit ``a`` to each row of unit ``b`` (n, 3)."""
+    v = np.cross(a, b)
+    s = np.linalg.norm(v, axis=1)
+    c = np.clip(b @ a, -1.0, 1.0)
+    ok = s >= 1e-12
+    out = np.empty((len(b), 3, 3))
+    out[ok] = _axis_angle(v[ok] / s[ok, None], s[ok], c[ok])
+    for i in np.flatnonzero(~ok):
+        out[i] = _rotation_between(a, b[i])
+    return out
+
+
 def _rotation_between(a: Array, b: Array) -> Array:
     """The least rotation taking unit ``a`` to unit ``b``."""
     v = np.cross(a, b)
@@ -358,11 +381,10 @@ class CellConstraints:
         local = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
         A = _rotation_between(np.array([0.0, 0.0, 1.0]), self.approach)
         dirs = local @ A.T
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         roll = rng.random(n) * 2 * np.pi
-        out = np.empty((n, 3, 3))
-        for i in range(n):
-            out[i] = exp_so3(dirs[i] * roll[i]) @ _rotation_between(self.axis, dirs[i])
-        return out
+        return np.asarray(_axis_angle(dirs, np.sin(roll), np.cos(roll))
+                          @ _rotations_between(self.axis, dirs))
 
     def start(self, scene: Scene, cluster: int, rng: np.random.Generator
               ) -> tuple[Array, Array] | None:
