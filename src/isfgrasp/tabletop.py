@@ -193,10 +193,15 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
         refl = sub[None, :, :] - 2.0 * (s[None, :, None] - offsets[:, None, None]) * u
         flat = refl.reshape(-1, 3)
         ex = seen.excess(flat).reshape(len(offsets), -1)
-        near, _ = tree.query(flat, k=1)
-        new = np.asarray(near).reshape(len(offsets), -1) > 2.5 * spacing
         free = (ex < -tolerance).mean(axis=1)
-        hidden = ((ex > tolerance) & new).mean(axis=1)
+        # hidden and new: behind the seen surface and not onto a seen point
+        behind = (ex > tolerance).ravel()
+        hidden_new = np.zeros(behind.shape, dtype=np.bool_)
+        if behind.any():
+            near, _ = tree.query(np.ascontiguousarray(flat[behind]), k=1,
+                                 distance_upper_bound=2.5 * spacing)
+            hidden_new[behind] = ~np.isfinite(np.asarray(near, dtype=np.float64))
+        hidden = hidden_new.reshape(len(offsets), -1).mean(axis=1)
         # a plane that maps the seen side onto itself (a part symmetric about it) completes
         # nothing: it must put at least ``min_hidden`` of the reflections where no camera saw
         score = free + (hidden < min_hidden)
