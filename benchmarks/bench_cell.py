@@ -121,7 +121,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
 
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
-           samples: int, completion: str = "both") -> dict[str, Any]:
+           samples: int, completion: str = "ridge") -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
     sim_mesh, dev_mm = sim_geometry(mesh)
@@ -204,7 +204,7 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], samples: int, save: Any, completion: str = "both"
+            views: list[int], samples: int, save: Any, completion: str = "ridge"
             ) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     out = []
@@ -314,7 +314,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=60)
     ap.add_argument("--scenes", type=int, default=3)
     ap.add_argument("--clutter-views", default="1,2")
-    ap.add_argument("--completion", default="both", choices=["ridge", "mirror", "both"])
+    ap.add_argument("--completion", default="ridge", choices=["ridge", "mirror", "both"])
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")

@@ -207,7 +207,7 @@ def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> Non
     for g in doc["grasps"]:
         assert np.asarray(g["pregrasp_pose"]).shape == (4, 4)
         assert set(g["contact_seen"]) == {"finger_left", "finger_right"}
-    assert doc["scene"]["completion"] == "both"
+    assert doc["scene"]["completion"] == "ridge"
     assert doc["scene"]["segments"][0]["completed_points"] > 0
     out2 = tmp_path / "g2.json"
     assert main(["plan", str(pcd), "--gripper", "groove-r10", "--viewpoint", *vp,

@@ -106,8 +106,8 @@ class CellConfig:
     completion : str
         How: ``"mirror"`` (one vertical plane for the whole part,
         :func:`isfgrasp.tabletop.mirror_completion`), ``"ridge"`` (each cross-section about
-        its own ridge, :func:`isfgrasp.tabletop.ridge_completion`) or ``"both"`` (their
-        union, thinned to the spacing; the default).
+        its own ridge, :func:`isfgrasp.tabletop.ridge_completion`; the default) or
+        ``"both"`` (their union, thinned to the spacing).
     seed_share : float
         With a table and two fingers, the share of samples that start from an antipodal
         seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across a local
@@ -136,7 +136,7 @@ class CellConfig:
     start_height: float | None = None
     start_drop: float = 0.005
     complete: bool = True
-    completion: str = "both"
+    completion: str = "ridge"
     seed_share: float = 0.75
 
     def validate(self) -> None:

@@ -56,8 +56,8 @@ def cell_options(p: argparse.ArgumentParser) -> None:
                         "(allow, default) or dropped (reject)")
     p.add_argument("--completion", choices=["ridge", "mirror", "both", "none"],
                    help="how each part's hidden side is completed: each cross-section "
-                        "reflected about its ridge (ridge), one vertical mirror plane "
-                        "(mirror), their union (both, default), or not at all (none)")
+                        "reflected about its ridge (ridge, default), one vertical mirror "
+                        "plane (mirror), their union (both), or not at all (none)")
     p.add_argument("--crop", type=float, nargs=6, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
                    help="workspace box, world frame, metres")
 

@@ -156,8 +156,8 @@ def segment(points: Array, *, distance: float = 0.004, min_points: int = 50) -> 
 
 def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
                       spacing: float, tolerance: float = 0.002, angles: int = 36,
-                      max_points: int = 600, min_hidden: float = 0.1, seed: int = 0
-                      ) -> tuple[Array, Array, float]:
+                      max_points: int = 600, min_hidden: float = 0.1, seed: int = 0,
+                      max_contradiction: float = 0.15) -> tuple[Array, Array, float]:
     """The hidden side of one part: ``(points, normals, contradiction)`` of its seen points
     reflected about the best vertical plane, keeping only reflections that land where the
     cameras did not see (and not within ``2.5 spacing`` of a seen point); ``contradiction``
@@ -169,6 +169,10 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     ``tolerance`` in front of a seen surface), among the planes that put at least
     ``min_hidden`` of them behind a seen surface (a plane the part is symmetric about in its
     seen side adds nothing). The least wins; ties go to the plane through the part's middle.
+    When even the best plane puts more than ``max_contradiction`` of its reflections in
+    seen free space, the part is not symmetric about any vertical plane and nothing is
+    completed (with two views such a plane puts phantom points in the little that is
+    left unseen).
     """
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) < 10:
@@ -211,6 +215,8 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
             best = (key[0], key[1], u, float(offsets[j]))
     _, _, u, c = best
     assert u is not None
+    if best[0] > max_contradiction:
+        return np.zeros((0, 3)), np.zeros((0, 3)), float(best[0])
     s = pts @ u
     refl = pts - 2.0 * (s - c)[:, None] * u
     rn = normals - 2.0 * (normals @ u)[:, None] * u
