@@ -2,14 +2,14 @@
 store's share of the run and the resume overhead for 1,000 finished pairs.
 
 The parts are the first ``--parts`` shared objects (``objects.json``), scaled to metres and
-written as STL, with the built-in grippers ``groove-r10`` and ``flat``. The 1- and
-2-worker runs alternate (``--rounds`` of each) in this one process, each on a fresh store
-and a LocalCluster started before timing (so the figures are the steady rate, cluster
-start-up is reported apart); the machine's load is recorded before and after every run.
-A small ``--simulate`` run gives the simulation's per-pair cost. The resume figure: a store
-holding 1,000 finished pairs (real planner records of one part, written under the keys of
-1,000 distinct part files), then ``run_batch`` over those 1,000 parts, which must skip them
-all. Writes ``benchmarks/results/batch.md`` and ``batch.json``.
+written as STL, with the built-in grippers ``groove-r10`` and ``flat``. The 1- and 2-worker
+runs alternate (``--rounds`` of each, in the order 1-2, 2-1, 1-2, ...) in this one process,
+each on a fresh store and a LocalCluster started before timing (so the figures are the
+steady rate, cluster start-up is reported apart); the machine's load is recorded before
+and after every run. A small ``--simulate`` run gives the simulation's per-pair cost. The
+resume figure: a store holding 1,000 finished pairs (real planner records of one part,
+written under the keys of 1,000 distinct part files), then ``run_batch`` over those 1,000
+parts, which must skip them all. Writes ``benchmarks/results/batch.md`` and ``batch.json``.
 
 Usage: ``python benchmarks/bench_batch.py [--shared ../shared] [--parts 6] [--rounds 2]
 [--samples 60] [--sim-parts 2]``.
@@ -198,7 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     # warm-up: numba caches and the grippers' link grids on disk (not timed)
     run_batch(parts[:1], GRIPPERS, tmp / "warm.sqlite", BatchSettings(samples=2), workers=1)
     for r in range(args.rounds):
-        for w in (1, 2):
+        # 1 then 2 workers, then 2 then 1: a drift of the machine's speed over the run
+        # (seen: 12 % slower CPU per pair from the first run to the last) favours neither
+        for w in ((1, 2) if r % 2 == 0 else (2, 1)):
             res = timed_run(parts, w, settings, tmp / f"run{r}-{w}.sqlite")
             runs.append(res)
             keep()
@@ -280,7 +282,8 @@ def markdown(doc: dict) -> str:
         f"(its load: the table's last two columns), benchmark at nice {doc.get('nice', 0)} "
         "(load average 1/5/15 min "
         "before and after each run below). "
-        "1- and 2-worker runs alternate in one process; each on a fresh store, the cluster "
+        "1- and 2-worker runs alternate (1-2, 2-1, ...) in one process; each on a fresh "
+        "store, the cluster "
         "started before timing.",
         "",
         "| run | workers | pairs/min | wall s | cores the workers got | worker CPU s per pair "
