@@ -160,3 +160,25 @@ def test_poses_round_trip_and_compose(r1, t1, r2, t2) -> None:
     batch = invert_pose(np.stack([A2B, B2C]))
     np.testing.assert_allclose(batch[0], invert_pose(A2B), atol=1e-15)
     np.testing.assert_allclose(batch[1], invert_pose(B2C), atol=1e-15)
+
+
+def test_rotations_between_take_a_to_each_b_by_the_least_angle() -> None:
+    """Each rotation maps ``a`` onto its row of ``b``, turns by the angle between them (the
+    least rotation: trace = 1 + 2 cos) and is a proper rotation, also for a row equal and
+    a row opposite to ``a``; the batch matches :func:`exp_so3` of axis * angle."""
+    from isfgrasp.frames import axis_angle_rotations, exp_so3, rotations_between
+
+    rng = np.random.default_rng(5)
+    a = np.array([0.0, 0.6, 0.8])
+    b = rng.normal(size=(200, 3))
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b[0], b[1] = a, -a
+    R = rotations_between(a, b)
+    np.testing.assert_allclose(R @ a, b, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.trace(R, axis1=1, axis2=2), 1.0 + 2.0 * (b @ a), atol=1e-12)
+    k = rng.normal(size=(50, 3))
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    t = rng.uniform(0, 2 * np.pi, 50)
+    want = np.stack([exp_so3(x * y) for x, y in zip(k, t, strict=True)])
+    np.testing.assert_allclose(axis_angle_rotations(k, np.sin(t), np.cos(t)), want, atol=1e-12)

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from pykdtree.kdtree import KDTree
 
 from .errors import InputError, ObjectFormatError
-from .frames import exp_so3
+from .frames import axis_angle_rotations, rotations_between
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .objects import ObjectData, PreparedObject, prepare_object, voxel_downsample
 from .planner import Grasp, PlanConfig, Planner, PlanResult, Scene, object_mass, rank_grasps
@@ -296,45 +296,6 @@ def open_joints(gripper: Gripper, q: Array, margin: float) -> Array:
     return q + b * (target - q)
 
 
-def _axis_angle(k: Array, sin: Array, cos: Array) -> Array:
-    """Rotations ``(n, 3, 3)`` about unit axes ``k`` (n, 3) by the angles whose sines and
-    cosines are given (Rodrigues' formula)."""
-    K = np.zeros((len(k), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    return np.asarray(np.eye(3) + sin[:, None, None] * K
-                      + (1.0 - cos)[:, None, None] * (K @ K))
-
-
-def _rotations_between(a: Array, b: Array) -> Array:
-    """:func:`_rotation_between` of unit ``a`` to each row of unit ``b`` (n, 3)."""
-    v = np.cross(a, b)
-    s = np.linalg.norm(v, axis=1)
-    c = np.clip(b @ a, -1.0, 1.0)
-    ok = s >= 1e-12
-    out = np.empty((len(b), 3, 3))
-    out[ok] = _axis_angle(v[ok] / s[ok, None], s[ok], c[ok])
-    for i in np.flatnonzero(~ok):
-        out[i] = _rotation_between(a, b[i])
-    return out
-
-
-def _rotation_between(a: Array, b: Array) -> Array:
-    """The least rotation taking unit ``a`` to unit ``b``."""
-    v = np.cross(a, b)
-    s = float(np.linalg.norm(v))
-    c = float(np.clip(a @ b, -1.0, 1.0))
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        p = np.cross(a, [1.0, 0.0, 0.0])
-        if np.linalg.norm(p) < 1e-6:
-            p = np.cross(a, [0.0, 1.0, 0.0])
-        p /= np.linalg.norm(p)
-        return 2.0 * np.outer(p, p) - np.eye(3)
-    return exp_so3(v / s * np.arctan2(s, c))
-
-
 class CellConstraints:
     """The cell's :class:`isfgrasp.planner.GraspConstraints` (see the module docstring)."""
 
@@ -379,12 +340,12 @@ class CellConstraints:
         phi = rng.random(n) * 2 * np.pi
         r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
         local = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-        A = _rotation_between(np.array([0.0, 0.0, 1.0]), self.approach)
+        A = rotations_between([0.0, 0.0, 1.0], self.approach)[0]
         dirs = local @ A.T
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         roll = rng.random(n) * 2 * np.pi
-        return np.asarray(_axis_angle(dirs, np.sin(roll), np.cos(roll))
-                          @ _rotations_between(self.axis, dirs))
+        return np.asarray(axis_angle_rotations(dirs, np.sin(roll), np.cos(roll))
+                          @ rotations_between(self.axis, dirs))
 
     def start(self, scene: Scene, cluster: int, rng: np.random.Generator
               ) -> tuple[Array, Array] | None:
@@ -424,7 +385,7 @@ class CellConstraints:
                     n = float(np.linalg.norm(perp))
                 perp = perp / n
                 ang = np.arccos(np.clip(self.cos_cone, -1.0, 1.0))
-                R = _rotation_between(a, np.cos(ang) * self.approach + np.sin(ang) * perp)
+                R = rotations_between(a, np.cos(ang) * self.approach + np.sin(ang) * perp)[0]
                 c = T[:3, :3] @ self.gripper.contact_center(q) + T[:3, 3]
                 T[:3, :3] = R @ T[:3, :3]
                 T[:3, 3] = R @ (T[:3, 3] - c) + c

@@ -21,6 +21,8 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "skew",
     "exp_so3",
+    "axis_angle_rotations",
+    "rotations_between",
     "make_pose",
     "invert_pose",
     "transform_points",
@@ -50,6 +52,38 @@ def exp_so3(r: ArrayLike) -> Array:
     a = np.sin(theta) / theta
     b = (1.0 - np.cos(theta)) / theta**2
     return np.eye(3) + a * K + b * (K @ K)
+
+
+def axis_angle_rotations(axes: Array, sin: Array, cos: Array) -> Array:
+    """Rotations ``(n, 3, 3)`` about unit ``axes`` (n, 3) by the angles whose sines and
+    cosines are given: :func:`exp_so3` of ``axes * angle`` for many at once."""
+    k = np.asarray(axes, dtype=np.float64)
+    K = np.zeros((len(k), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    return np.asarray(np.eye(3) + np.asarray(sin)[:, None, None] * K
+                      + (1.0 - np.asarray(cos))[:, None, None] * (K @ K))
+
+
+def rotations_between(a: ArrayLike, b: ArrayLike) -> Array:
+    """The least rotations ``(n, 3, 3)`` taking unit ``a`` (3,) to each unit row of ``b``
+    (n, 3); a half turn about an axis across ``a`` where a row points the opposite way."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+    v = np.cross(a, b)
+    s = np.linalg.norm(v, axis=1)
+    c = np.clip(b @ a, -1.0, 1.0)
+    ok = s >= 1e-12
+    out = np.empty((len(b), 3, 3))
+    out[ok] = axis_angle_rotations(v[ok] / s[ok, None], s[ok], c[ok])
+    if not ok.all():
+        p = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(p) < 1e-6:
+            p = np.cross(a, [0.0, 1.0, 0.0])
+        p /= np.linalg.norm(p)
+        out[~ok] = np.where((c[~ok] > 0)[:, None, None], np.eye(3),
+                            2.0 * np.outer(p, p) - np.eye(3))
+    return out
 
 
 def make_pose(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> Array:
