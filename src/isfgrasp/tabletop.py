@@ -220,14 +220,22 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     s = pts @ u
     refl = pts - 2.0 * (s - c)[:, None] * u
     rn = normals - 2.0 * (normals @ u)[:, None] * u
-    keep = ~seen.free(refl, tolerance=tolerance)
-    keep &= height(plane, refl) > 0
+    kp, kn = _hidden_reflections(refl, rn, tree, plane, seen, spacing, tolerance)
+    return kp, kn, float(best[0])
+
+
+def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
+                        seen: SeenSpace, spacing: float, tolerance: float
+                        ) -> tuple[Array, Array]:
+    """The reflected points (and normals) a completion keeps: where no camera saw free
+    space (``tolerance``), above the table, and not within ``2.5 spacing`` of a seen point
+    (``seen_tree``: the part's seen points)."""
+    keep = ~seen.free(refl, tolerance=tolerance) & (height(plane, refl) > 0)
     if keep.any():
-        d, _ = KDTree(pts).query(refl[keep], k=1)
+        d, _ = seen_tree.query(np.ascontiguousarray(refl[keep]), k=1)
         idx = np.flatnonzero(keep)
         keep[idx[np.asarray(d).ravel() < 2.5 * spacing]] = False
-    return (np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep]),
-            float(best[0]))
+    return np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep])
 
 
 def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
@@ -287,13 +295,8 @@ def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpac
         out_n.append(nrm[i] - 2.0 * np.einsum("ij,ij->i", nrm[i], dd)[:, None] * dd)
     if not out_p:
         return empty
-    rp, rn = np.concatenate(out_p), np.concatenate(out_n)
-    keep = ~seen.free(rp, tolerance=tolerance) & (height(plane, rp) > 0)
-    if keep.any():
-        dist, _ = KDTree(pts).query(rp[keep], k=1)
-        idx = np.flatnonzero(keep)
-        keep[idx[np.asarray(dist).ravel() < 2.5 * spacing]] = False
-    return np.ascontiguousarray(rp[keep]), np.ascontiguousarray(rn[keep])
+    return _hidden_reflections(np.concatenate(out_p), np.concatenate(out_n), KDTree(pts),
+                               plane, seen, spacing, tolerance)
 
 
 def segment_mass(points: Array, plane: Array, *, density: float, low_share: float = 0.25
