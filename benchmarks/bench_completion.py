@@ -28,13 +28,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from bench_cell import _load, resting_pose  # noqa: E402  (this folder: the same stable pose)
 from isfgrasp.cell import CellConfig, plan_cell, plan_on_table  # noqa: E402
-from isfgrasp.frames import make_pose  # noqa: E402
 from isfgrasp.genset import parts as genset_parts  # noqa: E402
 from isfgrasp.gripper import load_gripper  # noqa: E402
 from isfgrasp.io import atomic_write_text  # noqa: E402
@@ -48,24 +46,9 @@ VIEWS = (("1 view az 0", 1, 0.0), ("1 view az 90", 1, 90.0), ("2 views az 0", 2,
          ("2 views az 90", 2, 90.0))
 
 
-def _load() -> str:
-    a, b, c = os.getloadavg()
-    return f"{a:.1f} / {b:.1f} / {c:.1f} (1 / 5 / 15 min), {os.cpu_count()} cores"
-
-
-def resting(mesh: Any) -> Any:
-    """The mesh in its most probable stable pose, its box centred over the table origin."""
-    transforms, probs = mesh.compute_stable_poses()
-    T = np.asarray(transforms[int(np.argmax(probs))], dtype=np.float64)
-    posed = mesh.copy()
-    posed.apply_transform(T)
-    c = 0.5 * (posed.vertices.min(axis=0) + posed.vertices.max(axis=0))
-    posed.apply_transform(make_pose(np.eye(3), [-c[0], -c[1], -posed.vertices[:, 2].min()]))
-    return posed
-
-
 def one(gripper: Any, name: str, mesh: Any, samples: int) -> dict[str, Any]:
-    posed = resting(mesh)
+    posed = mesh.copy()
+    posed.apply_transform(resting_pose(mesh))
     table = (0.0, 0.0, 1.0, 0.0)
     row: dict[str, Any] = {"part": name, "height_mm": float(posed.extents[2] * 1e3),
                            "footprint_mm": [float(x * 1e3) for x in posed.extents[:2]]}
