@@ -7,7 +7,8 @@ on a table, :func:`plan_on_table`). Data flow::
       -> table plane on them (given, or RANSAC: tabletop.fit_plane); its points are not the
          part, and only the rest is cleaned, smoothed, and given normals facing its camera
       -> segments above the table (tabletop.segment), their hidden sides completed by
-         reflection (tabletop.mirror_completion), mass and centre of mass per segment
+         reflection (CellConfig.completion: tabletop.ridge_completion, mirror_completion
+         or both), mass and centre of mass per segment
       -> Planner (ISF etc.) on seen + completed points, with CellConstraints:
            starts whose approach axis lies in the cone, each ISF result turned back into
            the cone, and each grasp checked: links above the table, the pre-grasp and the

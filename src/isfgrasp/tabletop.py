@@ -11,7 +11,11 @@ hidden side of each part, and its mass.
   normal). Among vertical planes the one is chosen whose reflected points contradict the
   cameras least: a reflected point the cameras saw free space at is evidence against the
   plane (after Bohg et al., "Mind the gap", 2011). Reflected points that fall where the
-  cameras saw free space, or next to seen points, are dropped.
+  cameras saw free space, or next to seen points, are dropped. No plane that contradicts
+  them on more than 15 % of its reflections completes anything.
+- :func:`ridge_completion`: the hidden side by local symmetry: each side point reflected
+  about the middle of the top of its own cross-section (follows curved and tapering parts);
+  the same points are dropped.
 - :func:`segment_mass`: the mass and centre of mass of a segment from the convex hull of its
   seen and completed points and of its lowest points dropped onto the table (the part rests
   on it; its underside is never seen).
