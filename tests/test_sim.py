@@ -255,6 +255,37 @@ def test_parts_that_leave_the_region_uncovered_do_not_pass() -> None:
     assert dec.fill_m == pytest.approx(0.02, abs=1e-3)
 
 
+def test_free_space_holds_the_hand_where_a_trial_starts_it(groove: Gripper) -> None:
+    from isfgrasp.sim.simulate import grasp_space
+    from isfgrasp.sim.trial import opened_joints
+
+    T, q = aligned_grasp(groove)
+    margin = 0.002
+    q_open, limited = opened_joints(groove, q, margin)
+    assert not limited
+    # each patch centroid backs off along its own mean normal by the margin
+    for f in groove.fingers:
+        at = groove.link_pose(f.link_index, q)
+        opened = groove.link_pose(f.link_index, q_open)
+        n = at[:3, :3] @ f.normals.mean(axis=0)
+        n /= np.linalg.norm(n)
+        shift = (opened[:3, :3] @ f.centroid + opened[:3, 3]) - (at[:3, :3] @ f.centroid
+                                                                  + at[:3, 3])
+        assert float(shift @ n) == pytest.approx(-margin, abs=1e-9)
+        assert float(np.linalg.norm(shift)) == pytest.approx(margin, rel=1e-3)
+    # the opened grooves lie about 2 mm off the cylinder: free space there counts only
+    # when the opened hand is asked for (closed form: distance |hypot(y, z) - R|)
+    _, planned = grasp_space(groove, cylinder(), [T], [q])
+    _, started = grasp_space(groove, cylinder(), [T], [q], open_margin=margin)
+    assert planned is not None and started is not None
+
+    def near_groove(points: np.ndarray) -> int:
+        gap = np.abs(np.hypot(points[:, 1], points[:, 2]) - RADIUS)
+        return int(np.count_nonzero((np.abs(points[:, 0]) < 0.004) & (gap > 0.0015)
+                                    & (gap < 0.0025)))
+    assert near_groove(started) > near_groove(planned) + 100
+
+
 def test_coacd_parts_are_cached(tmp_path: Path) -> None:
     pytest.importorskip("coacd")
     from isfgrasp.sim.decomposition import coacd_parts

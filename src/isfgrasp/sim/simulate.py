@@ -22,7 +22,7 @@ from .lift import LiftResult, lift_test
 from .mjcf import build_model
 from .posed import file_table, load_object_pose, object_frame_entries, simulate_on_table
 from .report import GraspSimResult, SimReport
-from .trial import settle_on_table, setup_grasp
+from .trial import opened_joints, settle_on_table, setup_grasp
 
 if TYPE_CHECKING:
     from ..gripper import Gripper
@@ -156,10 +156,13 @@ def free_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
 def grasp_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray],
                 qs: list[np.ndarray], *, clear: list[bool] | None = None,
                 distance: float = 2e-3, clearance: float = 1e-3, reach: float = 0.02,
-                spacing: float = 5e-4) -> tuple[np.ndarray | None, np.ndarray | None]:
+                spacing: float = 5e-4, open_margin: float = 0.0,
+                ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """:func:`contact_region` over all grasps and :func:`free_space` over the grasps
     marked ``clear`` (default: all), from one sampling of the object and of the gripper
-    at each grasp."""
+    at each grasp. With ``open_margin`` (metres), the free space also holds the gripper
+    at each clear grasp with its fingers opened by that much (:func:`opened_joints`, where
+    a trial starts the hand): a convex part must not reach there either."""
     count = int(min(200_000, max(1000, mesh.area / spacing**2)))
     surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
     surface = np.vstack([np.asarray(surface, dtype=np.float64), mesh.vertices])
@@ -174,11 +177,19 @@ def grasp_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray]
             continue
         d, _ = KDTree(points).query(surface)
         near |= d < distance
-        if clear is None or clear[i]:
-            d, _ = tree.query(points)
-            far = np.all((points >= surface.min(axis=0) - reach)
-                         & (points <= surface.max(axis=0) + reach), axis=1)
-            free.append(points[far & (d > clearance)])
+        if clear is not None and not clear[i]:
+            continue
+        candidates = [points]
+        if open_margin > 0:
+            opened = _link_points(gripper, T, opened_joints(gripper, q, open_margin)[0], lo,
+                                  hi, spacing)
+            if opened is not None and len(opened):
+                candidates.append(opened)
+        for pts in candidates:
+            d, _ = tree.query(pts)
+            far = np.all((pts >= surface.min(axis=0) - reach)
+                         & (pts <= surface.max(axis=0) + reach), axis=1)
+            free.append(pts[far & (d > clearance)])
     out = np.vstack(free) if free else np.zeros((0, 3))
     return (surface[near] if near.any() else None), (out if len(out) else None)
 
@@ -354,7 +365,8 @@ def simulate_grasps(
         qs.append(q_e)
         clear.append(e.get("collision_free") is not False)
     t_model = time.perf_counter()
-    region, free = grasp_space(g, obj.mesh, poses, qs, clear=clear)
+    region, free = grasp_space(g, obj.mesh, poses, qs, clear=clear,
+                               open_margin=cfg.open_margin)
     sm = build_model(g, obj.mesh, config=cfg, table=table, seed=seed, cache=cache,
                      object_region=region, object_free=free, geometry=geometry)
     object2world = settle_on_table(sm, config=cfg) if table else None
@@ -438,7 +450,7 @@ def _simulate_cell(doc: Mapping[str, Any], entries: list[Any], g: Gripper,
             poses.append(W2O @ pose)
             qs.append(q)
     t_model = time.perf_counter()
-    region, free = grasp_space(g, mesh, poses, qs)
+    region, free = grasp_space(g, mesh, poses, qs, open_margin=cfg.open_margin)
     results, decomposition = simulate_on_table(
         g, mesh, object2world, plane, entries, config=cfg, cell=cell, region=region,
         free=free, seed=seed, cache=cache, source=source)

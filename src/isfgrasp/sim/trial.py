@@ -200,6 +200,18 @@ def joint_gains(sm: HandModel, q: Array) -> tuple[Array, Array]:
     return np.where(signed < 0, -total, total), np.maximum(count, 1)
 
 
+def opened_joints(gripper: Gripper, q: ArrayLike, margin: float) -> tuple[Array, bool]:
+    """The joints ``q`` with each actuated DOF opened by ``margin`` (metres) of finger
+    travel, clamped to the limits, and whether a limit cut the opening short: where a
+    trial starts the hand."""
+    qa = np.asarray(q, dtype=np.float64)
+    signed, count = closing_gains(gripper, qa)
+    per_finger = np.where(np.abs(signed) > 1e-9, np.abs(signed) / count, 1.0)
+    wanted = qa - np.sign(signed) * margin / per_finger
+    q_open = np.clip(wanted, gripper.table.lower, gripper.table.upper)
+    return q_open, bool(np.any(np.abs(q_open - wanted) > 1e-12))
+
+
 def setup_grasp(sm: HandModel, gripper2object: ArrayLike, q: ArrayLike, *,
                 config: SimConfig, object2world: ArrayLike | None = None) -> GraspSetup:
     """Start poses, start joints and servo targets of one grasp.
@@ -225,12 +237,8 @@ def setup_grasp(sm: HandModel, gripper2object: ArrayLike, q: ArrayLike, *,
         k = int(np.flatnonzero(bad)[0])
         raise InputError(f"joint '{g.joint_names[k]}' = {float(qa[k])!r} is outside its limits "
                          f"[{lo[k]}, {hi[k]}].", fix="re-plan with this gripper.")
-    # open each actuated DOF by open_margin of finger travel
-    signed, count = closing_gains(g, qa)
-    per_finger = np.where(np.abs(signed) > 1e-9, np.abs(signed) / count, 1.0)
-    wanted = qa - np.sign(signed) * config.open_margin / per_finger
-    q_open = np.clip(wanted, lo, hi)
-    if np.any(np.abs(q_open - wanted) > 1e-12):
+    q_open, limited = opened_joints(g, qa, config.open_margin)
+    if limited:
         notes.append("a joint limit kept the fingers from opening the full open_margin")
     # servo of every MuJoCo joint: target past the plan, force limit F * G
     jsigned, jcount = joint_gains(sm, qa)
