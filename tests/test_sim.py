@@ -257,11 +257,11 @@ def test_parts_that_leave_the_region_uncovered_do_not_pass() -> None:
 
 def test_free_space_holds_the_hand_where_a_trial_starts_it(groove: Gripper) -> None:
     from isfgrasp.sim.simulate import grasp_space
-    from isfgrasp.sim.trial import opened_joints
+    from isfgrasp.sim.trial import trial_start_joints
 
     T, q = aligned_grasp(groove)
     margin = 0.002
-    q_open, limited = opened_joints(groove, q, margin)
+    q_open, limited = trial_start_joints(groove, q, margin)
     assert not limited
     # each patch centroid backs off along its own mean normal by the margin
     for f in groove.fingers:

@@ -22,7 +22,7 @@ from .lift import LiftResult, lift_test
 from .mjcf import build_model
 from .posed import file_table, load_object_pose, object_frame_entries, simulate_on_table
 from .report import GraspSimResult, SimReport
-from .trial import opened_joints, settle_on_table, setup_grasp
+from .trial import settle_on_table, setup_grasp, trial_start_joints
 
 if TYPE_CHECKING:
     from ..gripper import Gripper
@@ -161,7 +161,7 @@ def grasp_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray]
     """:func:`contact_region` over all grasps and :func:`free_space` over the grasps
     marked ``clear`` (default: all), from one sampling of the object and of the gripper
     at each grasp. With ``open_margin`` (metres), the free space also holds the gripper
-    at each clear grasp with its fingers opened by that much (:func:`opened_joints`, where
+    at each clear grasp with its fingers opened by that much (:func:`trial_start_joints`, where
     a trial starts the hand): a convex part must not reach there either."""
     count = int(min(200_000, max(1000, mesh.area / spacing**2)))
     surface, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
@@ -181,7 +181,7 @@ def grasp_space(gripper: Gripper, mesh: trimesh.Trimesh, poses: list[np.ndarray]
             continue
         candidates = [points]
         if open_margin > 0:
-            opened = _link_points(gripper, T, opened_joints(gripper, q, open_margin)[0], lo,
+            opened = _link_points(gripper, T, trial_start_joints(gripper, q, open_margin)[0], lo,
                                   hi, spacing)
             if opened is not None and len(opened):
                 candidates.append(opened)

@@ -200,7 +200,7 @@ def joint_gains(sm: HandModel, q: Array) -> tuple[Array, Array]:
     return np.where(signed < 0, -total, total), np.maximum(count, 1)
 
 
-def opened_joints(gripper: Gripper, q: ArrayLike, margin: float) -> tuple[Array, bool]:
+def trial_start_joints(gripper: Gripper, q: ArrayLike, margin: float) -> tuple[Array, bool]:
     """The joints ``q`` with each actuated DOF opened by ``margin`` (metres) of finger
     travel, clamped to the limits, and whether a limit cut the opening short: where a
     trial starts the hand."""
@@ -237,7 +237,7 @@ def setup_grasp(sm: HandModel, gripper2object: ArrayLike, q: ArrayLike, *,
         k = int(np.flatnonzero(bad)[0])
         raise InputError(f"joint '{g.joint_names[k]}' = {float(qa[k])!r} is outside its limits "
                          f"[{lo[k]}, {hi[k]}].", fix="re-plan with this gripper.")
-    q_open, limited = opened_joints(g, qa, config.open_margin)
+    q_open, limited = trial_start_joints(g, qa, config.open_margin)
     if limited:
         notes.append("a joint limit kept the fingers from opening the full open_margin")
     # servo of every MuJoCo joint: target past the plan, force limit F * G
