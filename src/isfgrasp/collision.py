@@ -391,7 +391,7 @@ class Collider:
             self._triangles = np.ascontiguousarray(mesh.triangles, dtype=np.float64)
             self._links = [fcl.CollisionObject(b, fcl.Transform()) for b in self.geometry.bvh]
         t = gripper.table
-        self._kin = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
+        self.kinematics = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
                      t.chain_start)
         geo = self.geometry
         self.guard_rows = np.concatenate([
@@ -415,7 +415,7 @@ class Collider:
         nn = np.empty(len(samples), dtype=np.int64)
         g = self.index.grid
         link_samples_sd(np.ascontiguousarray(gripper2object, np.float64),
-                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links,
+                        np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
                         np.ascontiguousarray(samples), np.ascontiguousarray(owner),
                         g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
                         self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
@@ -435,7 +435,7 @@ class Collider:
         pts = self.cloud if points is None else points
         mask = np.ones(len(geo.links), dtype=np.bool_) if active is None else active
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
-                        np.ascontiguousarray(q, np.float64), *self._kin, geo.links, geo.sdf,
+                        np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links, geo.sdf,
                         geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, pts,
                         mask, out, arg)
         return out, arg

@@ -11,12 +11,14 @@ finger just touches and none penetrates. The robot closes from there.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._settle_kernel import settle_rounds
 from .collision import Collider
 from .frames import transform_points
 
@@ -63,71 +65,64 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     geo = collider.geometry
     T = np.array(gripper2object, dtype=np.float64)
     q = np.array(q, dtype=np.float64)
-    k = len(q)
-    slot = [int(np.flatnonzero(geo.links == f.link_index)[0]) for f in g.fingers]
-    # The unknowns are metres: a revolute joint (radians) acts through a lever of about
-    # 2 cm, so its unknown is 0.02 dq and dq = unknown * scale with scale = 1 / 0.02.
-    scale = np.ones(k)
-    for j in range(k):
-        entries = np.flatnonzero(g.table.actuated == j)
-        if len(entries) and np.any(g.table.types[entries] == 2):
-            scale[j] = 1.0 / REVOLUTE_LEVER
-    lower, upper = g.table.lower, g.table.upper
+    d = _settle_data(collider)
     if len(g.fingers) == 2:
-        basis = (T[:3, :3] @ g.closing_axis(q))[:, None]
+        basis = np.ascontiguousarray((T[:3, :3] @ g.closing_axis(q))[:, None])
     else:
         basis = np.eye(3)
     start_t = T[:3, 3].copy()
     gaps = np.zeros(len(g.fingers))
-    patch_normals = [f.normals.mean(axis=0) / np.linalg.norm(f.normals.mean(axis=0))
-                     for f in g.fingers]
-    near = collider.points_near(T, q, margin=0.01)
-    near_at = T[:3, 3].copy()
-    active = np.zeros(len(geo.links), dtype=np.bool_)
-    active[slot] = True
-    best_worst = np.inf
-    for it in range(iterations + 1):  # the last round only measures the returned pose
-        if np.linalg.norm(T[:3, 3] - near_at) > 0.005:  # moved far: gather points again
-            near = collider.points_near(T, q, margin=0.01)
-            near_at = T[:3, 3].copy()
-        vals, args = collider.object_in_links(T, q, points=near, active=active)
-        poses = g.table.link_poses(q)
-        rows, rhs = [], []
-        for fi, f in enumerate(g.fingers):
-            M = T @ poses[f.link_index]
-            if args[slot[fi]] < 0:
-                gap = 0.002
-                a_world = M[:3, :3] @ patch_normals[fi]
-                witness = f.centroid
-            else:
-                gap = float(vals[slot[fi]])
-                y = near[args[slot[fi]]]
-                witness = M[:3, :3].T @ (y - M[:3, 3])
-                a_world = M[:3, :3] @ collider.link_normal(slot[fi], witness)
-            gaps[fi] = gap
-            J = g.table.point_jacobian(f.link_index, q, witness[None, :])[0]
-            rows.append(-np.concatenate([(a_world @ T[:3, :3] @ J) * scale, a_world @ basis]))
-            rhs.append(clearance - gap)
-        b = np.array(rhs)
-        worst = float(np.abs(b).max())
-        if worst < tolerance or it == iterations:
-            break
-        if it >= 3 and worst > 0.8 * best_worst:  # not converging: leave it to the checks
-            break
-        best_worst = min(best_worst, worst)
-        A = np.array(rows)
-        x = np.linalg.lstsq(A, b, rcond=None)[0]
-        step = float(np.abs(x).max())
-        if step > max_step:  # the linear model holds only near the witness points
-            x *= max_step / step
-        dq = x[:k] * scale
-        q_new = np.clip(q + dq, lower, upper)
-        if not np.allclose(q_new, q + dq):
-            done = A[:, :k] @ ((q_new - q) / scale)
-            x[k:] = np.linalg.lstsq(A[:, k:], b - done, rcond=None)[0]
-        q = q_new
-        T[:3, 3] += basis @ x[k:]
-    return SettleResult(T, q, gaps.copy(), float(np.linalg.norm(T[:3, 3] - start_t)))
+    settle_rounds(T, q, *collider.kinematics, geo.links, geo.sdf, geo.sdf_start,
+                  geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, d.centres, d.radii,
+                  collider.cloud, d.slots, d.finger_links, d.centroids, d.patch_normals,
+                  d.scale, g.table.lower, g.table.upper, basis, float(clearance),
+                  int(iterations), float(tolerance), float(max_step), gaps)
+    return SettleResult(T, q, gaps, float(np.linalg.norm(T[:3, 3] - start_t)))
+
+
+@dataclass(frozen=True, eq=False)
+class _SettleData:
+    """What :func:`settle` needs of a gripper and its link geometry, as arrays: per
+    geometry slot the link's bounding-box centre and half diagonal (link frame), per
+    finger its slot, link, patch centroid and unit mean patch normal, and the unknowns'
+    scale per joint (1 / ``REVOLUTE_LEVER`` for a revolute joint)."""
+
+    centres: Array
+    radii: Array
+    slots: NDArray[np.int64]
+    finger_links: NDArray[np.int64]
+    centroids: Array
+    patch_normals: Array
+    scale: Array
+
+
+_SETTLE_DATA: weakref.WeakKeyDictionary[Collider, _SettleData] = weakref.WeakKeyDictionary()
+
+
+def _settle_data(collider: Collider) -> _SettleData:
+    hit = _SETTLE_DATA.get(collider)
+    if hit is not None:
+        return hit
+    g = collider.gripper
+    geo = collider.geometry
+    bounds = [g.link_meshes[name].bounds for name in geo.names]
+    scale = np.ones(g.table.n_actuated)
+    for j in range(len(scale)):
+        entries = np.flatnonzero(g.table.actuated == j)
+        if len(entries) and np.any(g.table.types[entries] == 2):
+            scale[j] = 1.0 / REVOLUTE_LEVER
+    normals = np.array([f.normals.mean(axis=0) for f in g.fingers], dtype=np.float64)
+    data = _SettleData(
+        np.ascontiguousarray([b.mean(axis=0) for b in bounds], dtype=np.float64),
+        np.array([0.5 * float(np.linalg.norm(b[1] - b[0])) for b in bounds]),
+        np.array([int(np.flatnonzero(geo.links == f.link_index)[0]) for f in g.fingers],
+                 dtype=np.int64),
+        np.array([f.link_index for f in g.fingers], dtype=np.int64),
+        np.ascontiguousarray([f.centroid for f in g.fingers], dtype=np.float64),
+        np.ascontiguousarray(normals / np.linalg.norm(normals, axis=1, keepdims=True)),
+        scale)
+    _SETTLE_DATA[collider] = data
+    return data
 
 
 def coverage(surface: SurfaceDistance, gripper: Gripper, gripper2object: Array, q: Array, *,
