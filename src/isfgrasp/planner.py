@@ -150,7 +150,7 @@ class PlanConfig:
     rank_by: str = "fit"
     score_truncation: float = 0.0015
     axis_starts: float = 0.0
-    local_starts: float = 0.0
+    local_starts: float = 0.3
     refit: bool = False
     seed_starts: float = 0.0
 
