@@ -303,6 +303,7 @@ class Planner:
         self.config = config or PlanConfig()
         self.constraints = constraints
         self._pool: SeedPool | None = None
+        self._palm_cache: tuple[Collider, bytes, Array] | None = None
 
     def prepare(self, obj: ObjectData) -> Scene:
         """Downsample, estimate normals, build the lookup and collision structures and
@@ -465,22 +466,30 @@ class Planner:
             poses = [self.constraints.place_start(T, q0) for T in poses]
         if len(poses) == 1:
             return poses[0]
-        col = scene.collider
-        geo = col.geometry
-        finger_slots = [int(np.flatnonzero(geo.links == f.link_index)[0])
-                        for f in self.gripper.fingers]
-        guard = col.guard_rows
-        palm = guard[~np.isin(geo.sample_link[guard], finger_slots)]
+        palm = self._palm_points(scene, q0)
         if not len(palm):
             return poses[0]
-        link_poses = self.gripper.table.link_poses(q0)
-        pts = geo.samples[palm]
-        owner = geo.links[geo.sample_link[palm]]
-        world = np.concatenate([
-            np.einsum("nij,nj->ni", (T @ link_poses)[owner][:, :3, :3], pts)
-            + (T @ link_poses)[owner][:, :3, 3] for T in poses])
+        world = np.concatenate([palm @ T[:3, :3].T + T[:3, 3] for T in poses])
         sd = object_signed_distance(scene.index, world).reshape(len(poses), -1)
         return poses[int(np.argmax(sd.min(axis=1)))]
+
+    def _palm_points(self, scene: Scene, q0: Array) -> Array:
+        """The collider's guard samples of the links that carry no contact patch, in the
+        gripper's base frame at joints ``q0`` (remembered per collider and joints)."""
+        key = np.asarray(q0, np.float64).tobytes()
+        hit = self._palm_cache
+        if hit is not None and hit[0] is scene.collider and hit[1] == key:
+            return hit[2]
+        geo = scene.collider.geometry
+        finger_slots = [int(np.flatnonzero(geo.links == f.link_index)[0])
+                        for f in self.gripper.fingers]
+        guard = scene.collider.guard_rows
+        palm = guard[~np.isin(geo.sample_link[guard], finger_slots)]
+        link_poses = self.gripper.table.link_poses(q0)
+        M = link_poses[geo.links[geo.sample_link[palm]]]
+        pts = np.einsum("nij,nj->ni", M[:, :3, :3], geo.samples[palm]) + M[:, :3, 3]
+        self._palm_cache = (scene.collider, key, np.ascontiguousarray(pts))
+        return self._palm_cache[2]
 
     def plan(self, obj: ObjectData | Scene) -> PlanResult:
         """Run the guided sampling and rank the grasps."""
