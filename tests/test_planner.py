@@ -235,3 +235,40 @@ def test_cluttered_unsegmented_cloud_gives_grasps_clear_of_every_object() -> Non
     for grasp in result.grasps[:3]:
         depths = [independent_check(gripper, m, grasp)["depth"] for m in parts]
         assert max(depths) <= 0.001, depths
+
+
+def test_start_picker_keeps_the_palm_farthest_outside() -> None:
+    # Four orientations about a sphere's centre: the picker must keep the start whose
+    # palm (the links without a patch) lies farthest outside, judged here by the exact
+    # distance to the sphere of the posed palm mesh's vertices, not by the planner's own
+    # lookup
+    from isfgrasp.frames import random_rotations
+    from isfgrasp.sampling import start_pose
+
+    gripper = load_gripper(builtin_gripper_path("groove-r10"))
+    radius = 0.012
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    planner = Planner(gripper, PlanConfig(samples=2))
+    scene = planner.prepare(object_from_mesh(sphere))
+    q0 = np.array(gripper.initial, dtype=np.float64)
+    centre0 = gripper.contact_center(q0)
+    finger_links = {f.link for f in gripper.fingers}
+    rng = np.random.default_rng(3)
+    decided = 0
+    for _ in range(8):
+        target = rng.normal(size=3) * 0.004
+        rotations = random_rotations(rng, 4)
+        picked = planner._pick_start(scene, target, rotations, centre0, q0)
+        clearance = []
+        for R in rotations:
+            T = start_pose(target, R, centre0)
+            palm = [m for name, m in gripper.posed_meshes(T, q0).items()
+                    if name not in finger_links]
+            dense = np.vstack([trimesh.sample.sample_surface(m, 4000, seed=0)[0] for m in palm])
+            clearance.append(float(np.linalg.norm(dense, axis=1).min()) - radius)
+        best = int(np.argmax(clearance))
+        order = np.sort(clearance)
+        if order[-1] - order[-2] > 0.002:  # a clear winner: the picker must find it
+            decided += 1
+            assert np.allclose(picked, start_pose(target, rotations[best], centre0)), clearance
+    assert decided >= 4
