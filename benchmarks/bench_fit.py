@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         meta["load_before"] = parts[0]["meta"]["load_before"]
         meta["load_after"] = parts[-1]["meta"]["load_after"]
         meta["oracle"] = max(int(p["meta"]["oracle"]) for p in parts)
+        meta["date"] = parts[-1]["meta"]["date"]
         by_object: dict[str, dict[str, object]] = {}
         for part in parts:  # later parts add to (and for the same seed repeat) earlier rows
             for r in part["rows"]:
@@ -145,7 +146,7 @@ def _write(out: Path, tag: str, rows: list[dict[str, object]], meta: dict[str, o
     atomic_write_text(out / f"{tag}.json",
                       json.dumps({"meta": meta, "summary": summary, "rows": rows}, indent=1)
                       + "\n")
-    par = " (runs on disjoint objects in parallel)" if "parts" in meta else ""
+    par = " (combined runs, see below)" if "parts" in meta else ""
     lines = [
         "# Contact fit of the best grasp, shared objects, gripper groove-y10",
         "",
@@ -156,6 +157,11 @@ def _write(out: Path, tag: str, rows: list[dict[str, object]], meta: dict[str, o
         f"{meta['repeats']} runs (wall; CPU time in the JSON); oracle: the same planner with "
         f"{meta['oracle']} samples.",
         "",
+        *([("Combined from these runs (a later run's values replace an earlier one's for "
+            "the same object): " + "; ".join(
+                f"{m['date']}, {m['samples']} samples, oracle {m['oracle'] or 'not run'}, load "
+                f"{m['load_before']} -> {m['load_after']}" for m in meta["parts"])  # type: ignore
+            + "."), ""] if "parts" in meta else []),
         "Worst-finger coverage: the least, over the fingers, fraction of the patch within "
         "1.5 mm of the surface at the reported grasp. top-1: the first grasp of the file; "
         "best: the most among the executable grasps.",
