@@ -162,9 +162,9 @@ def _cli_plan_s(path: Path, scale: float, gripper: Path | None, samples: int) ->
         out = Path(tmp) / "grasps.json"
         cmd = [sys.executable, "-c", "import sys; from isfgrasp.cli import main; "
                "sys.exit(main())", "plan", str(path), "--scale", repr(scale), "--gripper",
-               str(gripper), "--samples", str(samples), "-o", str(out), "-q"]
-        subprocess.run(cmd, check=True, env={**os.environ, "NUMBA_NUM_THREADS": "1",
-                                             "OMP_NUM_THREADS": "1"})
+               str(gripper), "--samples", str(samples), "-o", str(out)]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL,
+                       env={**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
         return float(json.loads(out.read_text())["timing"]["plan_s"])
 
 
