@@ -29,7 +29,7 @@ def _uncached() -> bool:
 
 def announce_compile() -> None:
     """Say once per process, before the work starts, that numba compiles the kernels
-    (a first run on a machine, or after an upgrade: 20-60 s)."""
+    (a first run on a machine, or after an upgrade: 30-90 s)."""
     global _announced
     if _announced:
         return
@@ -40,7 +40,7 @@ def announce_compile() -> None:
         return
     if missing:
         log.info("compiling the numba kernels (first run of this isfgrasp on this machine, "
-                 "20-60 s; later runs load them from the cache)")
+                 "30-90 s; later runs load them from the cache)")
 
 
 class Ticker:
