@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from ._kinematics import chain_jacobian, chain_pose
-from .collision import _in_spheres, _trilinear, sdf_gradient
+from .collision import _in_spheres, least_grid_value, sdf_gradient
 
 __all__ = ["settle_rounds"]
 
@@ -40,28 +40,6 @@ def _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, 
         r[i] = radii[i] + margin
     keep = _in_spheres(cloud, c, r)
     return np.ascontiguousarray(cloud[keep])
-
-
-@numba.njit(cache=True)
-def _least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-untyped-def]
-    """Least trilinear value of link grid ``base`` over ``pts`` (object frame) at link
-    pose ``M``, and the point attaining it (``inf``, -1 when none lies in the grid)."""
-    best = np.inf
-    arg = -1
-    for s in range(pts.shape[0]):
-        dx = pts[s, 0] - M[0, 3]
-        dy = pts[s, 1] - M[1, 3]
-        dz = pts[s, 2] - M[2, 3]
-        u = (M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz - o[0]) / h
-        v = (M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz - o[1]) / h
-        w = (M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz - o[2]) / h
-        if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
-            continue
-        val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
-        if val < best:
-            best = val
-            arg = s
-    return best, arg
 
 
 @numba.njit(cache=True)
@@ -100,7 +78,7 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
             L = finger_link[fi]
             M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
             R = np.ascontiguousarray(M[:3, :3])
-            val, arg = _least_grid_value(M, near, sdf, sdf_start[s], sdf_origin[s],
+            val, arg = least_grid_value(M, near, sdf, sdf_start[s], sdf_origin[s],
                                          sdf_pitch[s], sdf_shape[s, 0], sdf_shape[s, 1],
                                          sdf_shape[s, 2])
             if arg < 0:

@@ -261,30 +261,33 @@ def points_in_links(  # type: ignore[no-untyped-def]
             continue
         L = links[i]
         M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
-        R = M[:3, :3]
-        t = M[:3, 3]
-        best = np.inf
-        arg = -1
-        o = sdf_origin[i]
-        h = sdf_pitch[i]
-        nx, ny, nz = sdf_shape[i, 0], sdf_shape[i, 1], sdf_shape[i, 2]
-        base = sdf_start[i]
-        for s in range(pts.shape[0]):
-            dx = pts[s, 0] - t[0]
-            dy = pts[s, 1] - t[1]
-            dz = pts[s, 2] - t[2]
-            # link frame: R^T (p - t)
-            u = (R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz - o[0]) / h
-            v = (R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz - o[1]) / h
-            w = (R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz - o[2]) / h
-            if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
-                continue
-            val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
-            if val < best:
-                best = val
-                arg = s
-        out_min[i] = best
-        out_arg[i] = arg
+        out_min[i], out_arg[i] = least_grid_value(M, pts, sdf, sdf_start[i], sdf_origin[i],
+                                                  sdf_pitch[i], sdf_shape[i, 0],
+                                                  sdf_shape[i, 1], sdf_shape[i, 2])
+
+
+@numba.njit(cache=True)
+def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-untyped-def]
+    """Least trilinear value of the link grid at ``sdf[base:]`` (corner ``o``, pitch ``h``,
+    ``nx, ny, nz`` nodes) over ``pts`` (object frame) at link pose ``M``, and the point
+    attaining it (``inf``, -1 when none lies inside the grid)."""
+    best = np.inf
+    arg = -1
+    for s in range(pts.shape[0]):
+        dx = pts[s, 0] - M[0, 3]
+        dy = pts[s, 1] - M[1, 3]
+        dz = pts[s, 2] - M[2, 3]
+        # link frame: R^T (p - t)
+        u = (M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz - o[0]) / h
+        v = (M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz - o[1]) / h
+        w = (M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz - o[2]) / h
+        if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
+            continue
+        val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
+        if val < best:
+            best = val
+            arg = s
+    return best, arg
 
 
 @numba.njit(cache=True)
@@ -439,26 +442,6 @@ class Collider:
                         geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, pts,
                         mask, out, arg)
         return out, arg
-
-    def points_near(self, gripper2object: Array, q: Array, margin: float = 0.005) -> Array:
-        """The object points within reach of the posed gripper's links (plus ``margin``)."""
-        poses = self.gripper.table.link_poses(q)
-        centres, radii = [], []
-        for name, L in zip(self.geometry.names, self.geometry.links, strict=True):
-            M = np.asarray(gripper2object) @ poses[L]
-            b = self.gripper.link_meshes[name].bounds
-            centres.append(M[:3, :3] @ b.mean(axis=0) + M[:3, 3])
-            radii.append(0.5 * float(np.linalg.norm(b[1] - b[0])) + margin)
-        keep = _in_spheres(self.cloud, np.array(centres), np.array(radii))
-        return np.ascontiguousarray(self.cloud[keep])
-
-    def link_normal(self, i: int, point_link: Array) -> Array:
-        """Outward unit normal (link frame) of link ``i`` (order of ``geometry.names``)
-        near ``point_link``, from its distance grid."""
-        geo = self.geometry
-        return np.asarray(sdf_gradient(geo.sdf, geo.sdf_start[i], geo.sdf_origin[i],
-                                       geo.sdf_pitch[i], geo.sdf_shape[i],
-                                       np.asarray(point_link, np.float64)))
 
     def fcl_links(self, gripper2object: Array, q: Array) -> list[str]:
         """Names of the links whose mesh intersects the object mesh (exact, meshes only)."""
