@@ -289,11 +289,21 @@ def pick_parts() -> list[trimesh.Trimesh]:
             trimesh.creation.cylinder(radius=0.011, height=0.024, sections=10)]
 
 
-def test_a_small_pick_run(flat: Gripper, cache: Path) -> None:
+def test_a_small_pick_run(flat: Gripper, cache: Path, monkeypatch: pytest.MonkeyPatch
+                          ) -> None:
+    import isfgrasp.sim.pick as pick_module
     from isfgrasp.cell import CellConfig
     from isfgrasp.planner import PlanConfig
     from isfgrasp.sim.pick import PickAttempt, PickConfig, pick, pick_dict
 
+    seeds: list[int] = []
+    plan = pick_module._plan
+
+    def recording(*args, **kwargs):  # type: ignore[no-untyped-def]
+        seeds.append(args[3].plan.seed)  # the CellConfig of this attempt
+        return plan(*args, **kwargs)
+
+    monkeypatch.setattr(pick_module, "_plan", recording)
     parts = pick_parts()
     report = pick([(p, 1.0) for p in parts], flat, views=1, seed=0, cache=str(cache),
                   config=PickConfig(width=320, height=240),
@@ -328,6 +338,8 @@ def test_a_small_pick_run(flat: Gripper, cache: Path) -> None:
     doc = json.loads(json.dumps(pick_dict(report), allow_nan=False))
     assert doc["summary"]["cleared"] == report.cleared
     assert len(doc["attempts"]) == len(attempts)
+    # every attempt plans anew, with its own planner seed: 0, 1, 2, ...
+    assert seeds == list(range(len(attempts)))
 
 
 def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,

@@ -11,6 +11,8 @@ them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clea
 2. plan on the unsegmented cloud of the views with :func:`isfgrasp.cell.plan_cell`, the
    table given (``planner="cell"``), or on the true meshes one by one with
    :func:`isfgrasp.cell.plan_on_table` (``planner="mesh"``, what the geometry allows);
+   attempt ``k`` (from 1) plans with the planner's seed plus ``k - 1``, so a retry after
+   a miss draws other starts instead of repeating the same plan;
 3. execute the top grasp (pre-grasp, straight approach, close under force, lift 10 cm;
    :meth:`CellSim.execute`), take a part that came up in the hand out of the cell,
    re-settle the rest.
@@ -335,7 +337,8 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
     views : 1 or 2
         Cameras (overrides ``config.views``).
     seed : int
-        Seed of the drop, the depth noise and the planner.
+        Seed of the drop, the depth noise and the planner (attempt ``k`` plans with the
+        planner's seed plus ``k - 1``).
     planner : {"cell", "mesh"}
         Plan on the views (the robot's situation) or on the true meshes.
     config, cell_config, sim_config, cell_sim : optional settings
@@ -386,7 +389,11 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
                    or abs(poses[i][1, 3]) > TABLE_SIZE / 2]
             if off:
                 notes.append(f"attempt {k}: part(s) {off} left the table")
-            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg, planner, seed + k)
+            # each attempt plans anew: fresh depth noise and, after the first, other
+            # planner samples (the same seed on the same scene would repeat a miss)
+            ccfg_k = dataclasses.replace(ccfg, plan=dataclasses.replace(
+                ccfg.plan, seed=ccfg.plan.seed + k - 1))
+            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg_k, planner, seed + k)
             if grasp is None:
                 attempt = PickAttempt(k, on, "no_grasp", why, None, plan_s, None, None,
                                       _thin(cloud), poses)
