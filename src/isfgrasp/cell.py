@@ -459,7 +459,8 @@ class CellConstraints:
         hold = grasp.hold_force
         if reason is None and grasp.collision_free and np.isfinite(hold) and seg >= 0:
             mass, com = self.masses[seg]
-            contacts = finger_contacts(scene.collider, T, q, distance=pc.contact_distance)
+            contacts = (grasp.contacts if grasp.contacts is not None else
+                        finger_contacts(scene.collider, T, q, distance=pc.contact_distance))
             hold = required_grip_force(contacts, com, mass * GRAVITY, friction=pc.friction)
         unseen_depth = 0.0
         unseen_links: tuple[str, ...] = ()

@@ -26,7 +26,7 @@ from .collision import Collider, object_signed_distance
 from .errors import InputError, ObjectFormatError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
-from .hold import GRAVITY, finger_contacts, mass_properties, required_grip_force
+from .hold import GRAVITY, Contacts, finger_contacts, mass_properties, required_grip_force
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
 from .sampling import RegretSampler, kmeans_centres, start_pose
@@ -211,6 +211,9 @@ class Grasp:
     placement : object, optional
         What the planner's constraints found (robot cell: :class:`isfgrasp.cell.Placement`
         with the pre-grasp, approach, segment held and unseen space); ``None`` otherwise.
+    contacts : Contacts, optional
+        The closing fingers' contacts at the grasp (:func:`isfgrasp.hold.finger_contacts`)
+        when the hold was computed, so that constraints weighing another part reuse them.
     """
 
     gripper2object: Array
@@ -230,6 +233,7 @@ class Grasp:
     contact_errors: Array = field(default_factory=lambda: np.zeros(0))
     isf_fit_error: float = float("inf")
     placement: Any = None
+    contacts: Contacts | None = field(default=None, repr=False)
 
     def executable(self, min_coverage: float, max_opposition: float = MAX_OPPOSITION,
                    max_hold_force: float = float("inf")) -> bool:
@@ -429,6 +433,7 @@ class Planner:
         cov, opp = contact_summary(scene.surface, g, st.gripper2object, st.joints,
                                    distance=cfg.coverage_distance)
         hold = float("inf")
+        contacts = None
         if not rep.collision and opp <= MAX_OPPOSITION and np.all(cov > 0):
             contacts = finger_contacts(scene.collider, st.gripper2object, st.joints,
                                        distance=cfg.contact_distance)
@@ -443,7 +448,7 @@ class Planner:
         return Grasp(st.gripper2object, st.joints, g.width(st.joints), stats.error,
                      stats.kept_fraction, cov, not rep.collision, rep.depth, cluster, sample, fit,
                      opp, hold, contact_score=sc.score, contact_errors=sc.per_finger,
-                     isf_fit_error=fit.error)
+                     isf_fit_error=fit.error, contacts=contacts)
 
     def _seed(self, scene: Scene, cluster: int, rng: np.random.Generator
               ) -> tuple[Array, Array] | None:
