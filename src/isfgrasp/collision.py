@@ -395,7 +395,7 @@ class Collider:
             self._links = [fcl.CollisionObject(b, fcl.Transform()) for b in self.geometry.bvh]
         t = gripper.table
         self.kinematics = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
-                     t.chain_start)
+                           t.chain_start)
         geo = self.geometry
         self.guard_rows = np.concatenate([
             np.flatnonzero(geo.sample_link == i)[
@@ -438,9 +438,9 @@ class Collider:
         pts = self.cloud if points is None else points
         mask = np.ones(len(geo.links), dtype=np.bool_) if active is None else active
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
-                        np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links, geo.sdf,
-                        geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, pts,
-                        mask, out, arg)
+                        np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
+                        geo.sdf, geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape,
+                        pts, mask, out, arg)
         return out, arg
 
     def fcl_links(self, gripper2object: Array, q: Array) -> list[str]:
