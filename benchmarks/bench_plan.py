@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{meta['date']}, Python {meta['python']}, {meta['machine']}, one core; "
         f"{args.samples} samples, seed 0, plan time = median of {args.repeats} runs in one "
         f"process after a warm-up; load average after the run {meta['load_after']}"
-        + (" ; CLI: one `isfgrasp plan` per object, the plan time its grasps file records"
+        + ("; CLI: one `isfgrasp plan` per object, the plan time its grasps file records"
            if args.cli else "") + ".",
         "",
         "| object | collision-free / total | executable | plan (ms) | prep (ms) | vertices "
