@@ -1,17 +1,19 @@
-"""Antipodal seeds against closed forms: a horizontal cylinder lying on a table, a box."""
+"""Antipodal and column seeds against closed forms: a horizontal cylinder lying on a table,
+boxes side by side."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import Delaunay
 
 from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.cell import CellConfig, plan_on_table
 from isfgrasp.gripper import load_gripper
 from isfgrasp.objects import object_from_mesh
 from isfgrasp.planner import PlanConfig
-from isfgrasp.seeds import antipodal_seeds, jaw_reach
+from isfgrasp.seeds import _runs, antipodal_seeds, column_seeds, jaw_reach
 
 TABLE = np.array([0.0, 0.0, 1.0, 0.0])
 
@@ -118,3 +120,108 @@ def test_a_lying_cylinder_gets_grasps_low_across_it(gripper):
     lowest = cfg.table_clearance + jaw_reach(gripper).tip_ahead
     assert lowest - 1e-6 <= cc[2] <= lowest + 0.0015
     assert min(g.coverage) > 0.25
+
+
+def bars(specs: list[tuple[float, float]], height: float = 0.015, length: float = 0.08
+         ) -> trimesh.Trimesh:
+    """Boxes along y resting on the table, each ``(centre x, width)``."""
+    parts = []
+    for x, w in specs:
+        b = trimesh.creation.box([w, length, height])
+        b.apply_translation([x, 0.0, height / 2])
+        parts.append(b)
+    return trimesh.util.concatenate(parts)
+
+
+def finger_hulls(gripper, T: np.ndarray, q: np.ndarray) -> list[Delaunay]:
+    poses = gripper.table.link_poses(q)
+    out = []
+    for f in gripper.fingers:
+        v = np.asarray(gripper.link_meshes[f.link].convex_hull.vertices)
+        M = T @ poses[f.link_index]
+        out.append(Delaunay(v @ M[:3, :3].T + M[:3, 3]))
+    return out
+
+
+def test_runs_merge_gaps_too_narrow_for_a_finger():
+    line = np.zeros(40, dtype=bool)
+    line[10:14] = True
+    line[16:20] = True  # 2 free cells: no finger fits there
+    line[30:33] = True  # 10 free cells before it
+    assert _runs(line, 3) == [(10, 20), (30, 33)]
+    # a run with no free cells for a finger at the end of the line is left out
+    assert _runs(line, 8) == [(10, 20)]
+
+
+def test_column_seeds_come_down_beside_the_part(gripper):
+    """Bars 12 mm wide; two of them 5 mm apart (less than a finger). Every seed's open
+    fingers, lowered from 5 cm above to the seed pose, stay clear of every bar; none
+    closes on one of the bars that stand 5 mm apart (taken together they are wider than
+    the jaw), nor over a bar's end with only the patches' edges on it; the seeds across
+    the lone bar sit over its middle, tips at the clearance, the jaw 4 mm wider than the
+    bar (1 mm cells)."""
+    reach = jaw_reach(gripper)
+    mesh = bars([(0.0, 0.012), (0.06, 0.012), (0.06 + 0.017, 0.012)])
+    pts = np.asarray(trimesh.sample.sample_surface_even(mesh, 30000, seed=0)[0])
+    poses, joints = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0),
+                                 clearance=0.001)
+    assert len(poses) >= 20
+    a = np.asarray(gripper.approach, dtype=np.float64)
+    lone = 0
+    for T, q in zip(poses, joints, strict=True):
+        R = T[:3, :3]
+        assert R @ a == pytest.approx([0, 0, -1], abs=1e-9)
+        for hull in finger_hulls(gripper, T, q):
+            for drop in np.arange(0.0, 0.0501, 0.005):  # the fingers 'drop' higher
+                assert (hull.find_simplex(pts - [0.0, 0.0, drop]) < 0).all()
+        cc = R @ gripper.contact_center(q) + T[:3, 3]
+        if abs(cc[1]) < 0.03:  # away from the ends (a corner can be taken diagonally)
+            assert not (abs(cc[0] - 0.06) < 0.007 or abs(cc[0] - 0.077) < 0.007)
+        c = R @ gripper.closing_axis(q)
+        if abs(cc[0]) < 0.01 and abs(c[0]) > 0.99:
+            # the middle of the patches (60 % of their 16 mm) meets the bar: no seed
+            # where only the patches' edges overlap its end (y = +-40 mm)
+            assert abs(cc[1]) <= 0.04 + 0.6 * 0.008 + 0.0015
+        if abs(cc[0]) < 0.01 and abs(cc[1]) < 0.03 and abs(c[0]) > 0.99:
+            lone += 1
+            assert abs(cc[0]) <= 0.001
+            gap_q = reach.gap_lo + (reach.gap_hi - reach.gap_lo) * (
+                (gripper.width(q) - gripper.width(gripper.lower))
+                / (gripper.width(gripper.upper) - gripper.width(gripper.lower)))
+            assert 0.012 + 0.004 - 1e-6 <= gap_q <= 0.012 + 0.004 + 0.0021
+            low = min(float((np.asarray(gripper.link_meshes[f.link].convex_hull.vertices)
+                             @ (T @ gripper.table.link_poses(q)[f.link_index])[:3, :3].T
+                             + (T @ gripper.table.link_poses(q)[f.link_index])[:3, 3])[:, 2].min())
+                      for f in gripper.fingers)
+            assert low == pytest.approx(0.001, abs=1e-6)
+    assert lone >= 3
+
+
+def test_no_column_seed_on_a_part_wider_than_the_jaw(gripper):
+    reach = jaw_reach(gripper)
+    wide = trimesh.creation.box([reach.gap_hi + 0.01, reach.gap_hi + 0.01, 0.02])
+    wide.apply_translation([0, 0, 0.01])
+    pts = np.asarray(trimesh.sample.sample_surface_even(wide, 20000, seed=0)[0])
+    poses, _ = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
+    # the corners: a diagonal closing line across a corner is narrower than the jaw
+    for T in poses:
+        cc = T[:3, 3]
+        assert np.linalg.norm(np.abs(cc[:2]) - (reach.gap_hi + 0.01) / 2) < 0.02
+
+
+def test_column_seeds_meet_a_tall_part_at_its_middle_height(gripper):
+    """A standing box 12 mm wide and 30 mm tall: the closing patches meet its sides at every
+    height, whose mean is 15 mm, above the lowest the fingertips allow (11 mm)."""
+    reach = jaw_reach(gripper)
+    mesh = bars([(0.0, 0.012)], height=0.030, length=0.04)
+    pts = np.asarray(trimesh.sample.sample_surface_even(mesh, 20000, seed=0)[0])
+    poses, joints = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
+    across = 0
+    for T, q in zip(poses, joints, strict=True):
+        c = T[:3, :3] @ gripper.closing_axis(q)
+        cc = T[:3, :3] @ gripper.contact_center(q) + T[:3, 3]
+        if abs(c[0]) > 0.99 and abs(cc[1]) < 0.01:
+            across += 1
+            assert cc[2] == pytest.approx(0.015, abs=0.0015)
+    assert across >= 3
+    assert 0.001 + reach.tip_ahead < 0.015 - 0.0015

@@ -41,7 +41,7 @@ from .gripper import Gripper
 if TYPE_CHECKING:
     from .planner import Scene
 
-__all__ = ["JawReach", "jaw_reach", "antipodal_seeds", "SeedPool"]
+__all__ = ["JawReach", "jaw_reach", "antipodal_seeds", "column_seeds", "SeedPool"]
 
 Array = NDArray[np.float64]
 
@@ -189,6 +189,135 @@ def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper:
     return np.stack(poses), np.stack(joints)
 
 
+def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
+                 rng: np.random.Generator, *, n: int = 400, clearance: float = 0.001,
+                 margin: float = 0.002, angles: int = 12, cell: float = 0.001,
+                 row_step: float = 0.002) -> tuple[Array, Array]:
+    """Up to ``n`` top-down start poses whose open fingers come down beside the part:
+    ``(m, 4, 4)`` gripper2object (the points' frame) and joints ``(m, k)``.
+
+    The hand goes straight down the table normal. For each of ``angles`` closing
+    directions in the table plane the points are rasterised (``cell``) onto the plane;
+    along each row of finger positions (every
+    ``row_step`` across the closing direction) the cells a finger would sweep (its width
+    along the patch axis) are reduced to one line of occupancy along the closing
+    direction. A run of occupied cells is a feature the jaw can take when it is at most
+    the open gap less ``margin`` per side wide, the cells beside it are free for a
+    finger's thickness plus ``margin`` (gaps narrower than that belong to the run), and
+    the middle 60 % of the patch width meets it over more than the closed gap (so the
+    patches close on the feature, not on a neighbour their edges graze). The jaw opens to
+    the run's width plus ``margin`` per side; the contact centre goes to the mean height
+    of the points in the run's two end cells (where the closing patches meet the part: a
+    body's widest section, a lying shaft's axis), but no lower than puts the fingertips
+    ``clearance`` above the table. The palm is not tested here: the start collision test
+    of :class:`SeedPool` is."""
+    pts = np.asarray(points, dtype=np.float64)
+    empty = np.zeros((0, 4, 4)), np.zeros((0, len(gripper.lower)))
+    if not len(pts) or reach.gap_hi <= 2 * margin:
+        return empty
+    up = np.asarray(plane[:3], dtype=np.float64)
+    lo = np.asarray(gripper.lower, dtype=np.float64)
+    hi = np.asarray(gripper.upper, dtype=np.float64)
+    g_lo = _gap(gripper, lo, reach.closing)
+    g_hi = _gap(gripper, hi, reach.closing)
+    q_open = hi if g_hi >= g_lo else lo
+    thick, half = _finger_box(gripper, q_open, reach)
+    need = int(np.ceil((thick + margin + 0.0005) / cell))
+    band = int(np.ceil((half + 0.0005) / cell))
+    core = max(1, int(round(0.6 * half / cell)))
+    b1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(up, b1)
+    lowest = clearance + reach.tip_ahead  # height of the contact centre
+    hgt = pts @ up + float(plane[3])
+    base = pts - np.outer(hgt, up)  # dropped onto the plane
+    step = max(1, int(round(row_step / cell)))
+    found: list[tuple[Array, Array, float]] = []
+    for th in np.arange(angles) * (np.pi / angles):
+        d = np.cos(th) * b1 + np.sin(th) * b2
+        e = np.cross(up, d)
+        u, v = base @ d, base @ e
+        u0, v0 = float(u.min()) - (need + 1) * cell, float(v.min()) - (band + 1) * cell
+        iu = ((u - u0) / cell).astype(np.int64)
+        iv = ((v - v0) / cell).astype(np.int64)
+        nu, nv = int(iu.max()) + need + 2, int(iv.max()) + band + 2
+        flat = iv * nu + iu
+        count = np.bincount(flat, minlength=nv * nu).reshape(nv, nu)
+        hsum = np.bincount(flat, weights=hgt, minlength=nv * nu).reshape(nv, nu)
+        cum = np.vstack([np.zeros((1, nu), dtype=np.int64), np.cumsum(count, axis=0)])
+        hcum = np.vstack([np.zeros((1, nu)), np.cumsum(hsum, axis=0)])
+        for r in range(0, nv, step):
+            a0, a1 = max(r - band, 0), min(r + band + 1, nv)
+            line = (cum[a1] - cum[a0]) > 0
+            if not line.any():
+                continue
+            c0, c1 = max(r - core, 0), min(r + core + 1, nv)
+            mid_line = (cum[c1] - cum[c0]) > 0
+            for s0, s1 in _runs(line, need):
+                width = (s1 - s0) * cell
+                hit = np.flatnonzero(mid_line[s0:s1])
+                # the middle of the patches must close on the feature, not their edges
+                if (width + 2 * margin > g_hi or not len(hit)
+                        or (hit[-1] + 1 - hit[0]) * cell <= g_lo + cell):
+                    continue
+                uc = u0 + 0.5 * (s0 + s1) * cell
+                vc = v0 + (r + 0.5) * cell
+                # the mean height of the points at either end of the run: where the
+                # closing fingers meet the part (a body's widest section)
+                ends = [s0 + int(hit[0]), s0 + int(hit[-1])]
+                n_end = cum[c1, ends] - cum[c0, ends]
+                meet = float(np.mean((hcum[c1, ends] - hcum[c0, ends]) / n_end))
+                sign = 1.0 if rng.random() < 0.5 else -1.0
+                mid = uc * d + vc * e + (max(lowest, meet) - float(plane[3])) * up
+                found.append((mid, sign * d, width))
+    if not found:
+        return empty
+    pick = rng.permutation(len(found))[:n]
+    poses, joints = [], []
+    for i in pick.tolist():
+        mid, d, width = found[i]
+        s = np.clip((width + 2 * margin - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
+        q = lo + s * (hi - lo)
+        R = _frame(reach.approach, reach.closing, -up, d)
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = mid - R @ gripper.contact_center(q)
+        poses.append(T)
+        joints.append(q)
+    return np.stack(poses), np.stack(joints)
+
+
+def _runs(line: NDArray[np.bool_], need: int) -> list[tuple[int, int]]:
+    """Occupied runs ``[start, end)`` of ``line``, free gaps shorter than ``need`` cells
+    merged into them; a run touching either end of the line has no free side and is
+    left out."""
+    x = np.concatenate([[False], line, [False]]).astype(np.int8)
+    starts = np.flatnonzero(np.diff(x) == 1)
+    ends = np.flatnonzero(np.diff(x) == -1)
+    merged: list[list[int]] = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        if merged and a - merged[-1][1] < need:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    n = len(line)
+    return [(a, b) for a, b in merged if a >= need and n - b >= need]
+
+
+def _finger_box(gripper: Gripper, q: Array, reach: JawReach) -> tuple[float, float]:
+    """The thicker finger link's extent along the closing axis and the larger half-extent
+    of either along the patch axis about the contact centre, at joints ``q``."""
+    poses = gripper.table.link_poses(q)
+    cc = gripper.contact_center(q)
+    thick, half = 0.0, 0.0
+    for f in gripper.fingers:
+        v = np.asarray(gripper.link_meshes[f.link].convex_hull.vertices)
+        w = v @ poses[f.link_index][:3, :3].T + poses[f.link_index][:3, 3] - cc
+        thick = max(thick, float(np.ptp(w @ reach.closing)))
+        half = max(half, float(np.abs(w @ reach.patch).max()))
+    return thick, half
+
+
 def _local_axis(tree: KDTree, pts: Array, nrm: Array, p: Array, d: Array, radius: float
                 ) -> Array:
     """Unit direction across ``d`` along which the normals near ``p`` vary least."""
@@ -229,6 +358,12 @@ class SeedPool:
         self.poses, self.joints = antipodal_seeds(
             scene.prepared.points, scene.prepared.normals, self.plane, g, self.reach,
             np.random.default_rng([self.seed, 2]), clearance=self.clearance)
+        if self.plane is not None:
+            cp, cq = column_seeds(scene.prepared.points, self.plane, g, self.reach,
+                                  np.random.default_rng([self.seed, 4]),
+                                  clearance=self.clearance)
+            self.poses = np.concatenate([self.poses, cp])
+            self.joints = np.concatenate([self.joints, cq])
         self.by_cluster = {}
         if len(self.poses):
             mids = np.stack([T[:3, :3] @ g.contact_center(q) + T[:3, 3]
