@@ -107,6 +107,22 @@ def test_finger_in_the_shadow_of_a_box_is_unseen(gripper) -> None:
     assert cons._unseen(scene, beside, q) == (0.0, ())
 
 
+def test_grasps_resting_least_on_unseen_space_rank_first(gripper) -> None:
+    """Two cameras on opposite sides of a box: some grasps have all three of contacts,
+    approach and closed hand in seen space, others not; the ranking puts fewer unseen
+    ones first."""
+    part = box([0.02, 0.016, 0.024])
+    views = [view([table_mesh(), part], az) for az in (0.0, 180.0)]
+    plan = plan_cell(gripper, views, CellConfig(plan=PlanConfig(samples=30, seed=1)))
+    risk = [g.placement.unseen_risk for g in plan.grasps]
+    assert len(set(risk)) >= 2 and risk == sorted(risk)
+    for g in plan.grasps:
+        p = g.placement
+        assert p.unseen_risk == ((not p.contact_seen.all()) + (p.path_unseen_depth > 0)
+                                 + bool(p.unseen_links))
+        assert p.in_unseen == (p.path_unseen_depth > 0 or bool(p.unseen_links))
+
+
 def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
     part = box([0.02, 0.016, 0.024])
     v = view([table_mesh(), part], 0.0)
@@ -133,10 +149,11 @@ def test_pregrasp_through_a_neighbour_is_rejected(gripper) -> None:
     centre = np.array([0.0, 0.0, 0.02])
     tilted = top_down(True, centre, gripper, q, tilt_deg=40.0)
     a = tilted[:3, :3] @ [0.0, 0.0, 1.0]
-    reason, _ = cons._path(scene, tilted, q, qo, a, seg=0)
+    reason, _, _ = cons._path(scene, tilted, q, qo, a, seg=0)
     assert reason in ("the approach path collides", "the pre-grasp collides")
     straight = top_down(True, centre, gripper, q)
-    reason, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0], seg=0)
+    reason, _, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0],
+                              seg=0)
     assert reason is None
 
 
@@ -158,11 +175,16 @@ def test_a_path_that_grazes_a_neighbour_is_rejected(gripper, gap_mm, clear) -> N
     neighbour = box([0.03, width, 0.08], centre_xy=(0.0, outer + gap_mm * 1e-3 + width / 2))
     cons = _constraints(gripper, [target, neighbour], path_clearance=0.001)
     scene = _scene(gripper, [target, neighbour])
-    reason, _ = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0], seg=0)
+    reason, _, gap = cons._path(scene, straight, q, qo, straight[:3, :3] @ [0.0, 0.0, 1.0],
+                                seg=0)
     if clear:
         assert reason is None
+        # the least distance on the way is the neighbour's face beyond the hand's outermost
+        # point (its surface samples lie on that face; 1 mm link samples)
+        assert gap == pytest.approx(gap_mm * 1e-3, abs=0.0004)
     else:
         assert reason == "the approach path collides"
+        assert gap == pytest.approx(gap_mm * 1e-3, abs=0.0004)
 
 
 def test_open_joints_widen_by_the_margin(gripper) -> None:

@@ -92,6 +92,10 @@ class CellConfig:
         On that path, before the grasp pose, every link of the open hand stays this far from
         every point (at most 2 mm); 0: no point inside a link there (the collision
         tolerance applies at the grasp pose only).
+    rank_gap : float, metres
+        Ranking: an approach whose open hand passes closer than this to a seen or completed
+        point (the grasp pose included) counts as one more risk (see
+        :attr:`Placement.risk`); it is not rejected.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -129,6 +133,7 @@ class CellConfig:
     open_margin: float = 0.01
     path_step: float = 0.0025
     path_clearance: float = 0.0
+    rank_gap: float = 0.001
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -148,6 +153,7 @@ class CellConfig:
             ("pregrasp_distance", self.pregrasp_distance >= 0),
             ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
             ("path_clearance", 0 <= self.path_clearance <= 0.002),
+            ("rank_gap", 0 <= self.rank_gap <= 0.01),
             ("unseen", self.unseen in ("allow", "reject")),
             ("unseen_tolerance", self.unseen_tolerance >= 0),
             ("segment_distance", self.segment_distance > 0),
@@ -181,10 +187,27 @@ class Placement:
     unseen_links: tuple[str, ...]
     path_unseen_depth: float
     table_clearance: float
+    path_gap: float = float("inf")
+    rank_gap: float = 0.0
 
     @property
     def in_unseen(self) -> bool:
         return bool(self.unseen_links) or self.path_unseen_depth > 0.0
+
+    @property
+    def unseen_risk(self) -> int:
+        """How many of three things rest on what no camera saw (0-3): a finger's
+        contact, the open hand's approach from the pre-grasp to the grasp, the closed hand
+        at the grasp."""
+        return (int(not bool(np.all(self.contact_seen))) + int(self.path_unseen_depth > 0.0)
+                + int(bool(self.unseen_links)))
+
+    @property
+    def risk(self) -> int:
+        """The cell's ranking tier (0-4, fewest first): :attr:`unseen_risk`, plus one when
+        the open hand's approach passes within ``rank_gap`` of a seen or completed point
+        (``path_gap``: noise and a completion's error are about that size)."""
+        return self.unseen_risk + int(self.path_gap < self.rank_gap)
 
     def to_json(self, gripper: Gripper) -> dict[str, Any]:
         """The grasp file's cell fields of this grasp (see docs/grasp-output.md)."""
@@ -207,6 +230,9 @@ class Placement:
             "path_unseen_depth_mm": float(self.path_unseen_depth * 1e3),
             "table_clearance_mm": (None if not np.isfinite(self.table_clearance)
                                    else float(self.table_clearance * 1e3)),
+            "approach_gap_mm": (None if not np.isfinite(self.path_gap)
+                                else float(self.path_gap * 1e3)),
+            "risk": self.risk,
             "cell_check": "ok" if self.ok else self.reason,
         }
 
@@ -261,6 +287,7 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "unseen": cfg.unseen,
         "unseen_tolerance_m": cfg.unseen_tolerance,
         "table_clearance_m": cfg.table_clearance,
+        "rank_gap_m": cfg.rank_gap,
         "completion": (cfg.completion if cfg.complete and plan.table is not None
                        else "none"),
         "segments": [{"points": s["points"], "completed_points": s["completed_points"],
@@ -469,9 +496,11 @@ class CellConstraints:
         if reason is None and candidate.executable(pc.min_coverage,
                                                    max_hold_force=pc.grip_force / pc.hold_safety):
             unseen_depth, unseen_links = self._unseen(scene, T, q)
-            reason, path_unseen = self._path(scene, T, q, qo, a, seg)
+            reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
+        else:
+            gap = float("inf")
         placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
-                              unseen_links, path_unseen, clearance)
+                              unseen_links, path_unseen, clearance, gap, cfg.rank_gap)
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
 
@@ -517,9 +546,10 @@ class CellConstraints:
         return float(depth.max()), tuple(sorted({names[int(o)] for o in owner[hid]}))
 
     def _path(self, scene: Scene, T: Array, q: Array, qo: Array, a: Array, seg: int
-              ) -> tuple[str | None, float]:
+              ) -> tuple[str | None, float, float]:
         """The open hand from the grasp back to the pre-grasp (every ``path_step``), then
-        the closing fingers at the grasp: ``(failure or None, deepest unseen point)``."""
+        the closing fingers at the grasp: ``(failure or None, deepest unseen point, least
+        distance of the open hand from a point on the way, the grasp pose included)``."""
         cfg = self.config
         tol = scene.collider.tolerance
         steps = max(1, int(np.ceil(cfg.pregrasp_distance / cfg.path_step)))
@@ -531,7 +561,7 @@ class CellConstraints:
             P = T.copy()
             P[:3, 3] -= back
             if min(self._table_gap(T, qo), self._table_gap(P, qo)) < cfg.table_clearance:
-                return "the approach path goes through the table", 0.0
+                return "the approach path goes through the table", 0.0, 0.0
         # the points the moving hand can reach: within its bounding radius of the segment
         # its contact centre travels
         pts_link = self._link_points(scene, T, qo, rows)[0]
@@ -543,14 +573,17 @@ class CellConstraints:
         near = np.linalg.norm(rel + s_par[:, None] * back, axis=1) < reach
         sub = np.ascontiguousarray(cloud[near])
         along = []
+        gap = float("inf")
         for s in np.linspace(0.0, 1.0, steps + 1):
             P = T.copy()
             P[:3, 3] -= s * back
             if len(sub):
                 per_link, _ = scene.collider.object_in_links(P, qo, points=sub)
-                if per_link.min() < (-tol if s == 0.0 else cfg.path_clearance):
+                least = float(per_link.min())
+                if least < (-tol if s == 0.0 else cfg.path_clearance):
                     return ("the pre-grasp collides" if s == 1.0 else
-                            "the approach path collides"), 0.0
+                            "the approach path collides"), 0.0, least
+                gap = min(gap, least)
             if self.seen is not None:
                 along.append(pts_link - s * back)
         unseen = float(self._hidden_depth(np.concatenate(along)).max()) if along else 0.0
@@ -559,8 +592,8 @@ class CellConstraints:
             for s in (0.25, 0.5, 0.75):
                 per_link, _ = scene.collider.object_in_links(T, q + s * (qo - q), points=others)
                 if per_link.min() < -tol:
-                    return "the closing fingers hit a neighbour", unseen
-        return None, unseen
+                    return "the closing fingers hit a neighbour", unseen, gap
+        return None, unseen, gap
 
 
 def _rank(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
@@ -571,10 +604,7 @@ def _rank(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
                          preferred_coverage=pc.preferred_coverage)
 
     def tier(gr: Grasp) -> int:
-        p = gr.placement
-        if p is None:
-            return 0
-        return int(p.in_unseen) + int(not bool(np.all(p.contact_seen)))
+        return 0 if gr.placement is None else gr.placement.risk
 
     ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
