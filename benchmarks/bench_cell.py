@@ -14,7 +14,9 @@ Beside them, what the geometry allows: the whole mesh in the same pose planned w
 :func:`isfgrasp.cell.plan_on_table`. The top-1 grasp of each is executed in MuJoCo
 (:mod:`isfgrasp.sim.cell`: pre-grasp, straight approach, close at 10 N, lift 10 cm) on the
 true mesh (decimated to 5,000 triangles when it has more; the deviation is reported), its
-decomposition kept exact near all the top grasps of that part.
+decomposition kept exact near all the top grasps of that part. A part that is not at rest
+in that model (it moves more than 1 mm / 2 degrees in 0.3 s) is settled in it, rendered
+and planned again there, and the model rebuilt exact near the grasps of both rounds.
 
 Clutter: ``--scenes`` scenes of 3-5 parts drawn (seeded) from the objects, dropped and
 picked with :func:`isfgrasp.sim.pick.pick` with one and with two cameras: parts cleared,
@@ -120,26 +122,12 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
                      pl.open_joints), info
 
 
-def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
-           samples: int, completion: str = "ridge") -> dict[str, Any]:
-    mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
-    assert mesh is not None, obj["file"]
-    sim_mesh, dev_mm = sim_geometry(mesh)
-    P0 = resting_pose(mesh)
-    # settled by physics (the part decomposed whole, as the pick run does): a stable pose
-    # of the triangle mesh need not be one of the simulated part (a toy car rocks on its
-    # wheels); the settled pose is the truth the cameras see and the hand meets
-    t0 = time.perf_counter()
-    whole = CellSim(build_cell_model(gripper, [sim_mesh]))
-    whole.set_part_pose(0, P0)
-    settle_s = whole.settle(max_time=3.0)
-    P = whole.part_pose(0)
-    settle_mm, settle_deg = pose_change(P0, P)
-    settle_wall = time.perf_counter() - t0
+def plan_all(gripper: Any, mesh: Any, P: np.ndarray, azimuths: list[float], cfg: Any
+             ) -> tuple[list[dict[str, Any]], list[ExecGrasp | None], Any]:
+    """The part at ``P``: one and two views per azimuth planned with plan_cell, and the
+    whole mesh with plan_on_table; ``(run infos, top grasps or None, posed mesh)``."""
     posed = mesh.copy()
     posed.apply_transform(P)
-    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0),
-                     completion=completion)
     runs: list[dict[str, Any]] = []
     grasps: list[ExecGrasp | None] = []
     for az in azimuths:
@@ -160,18 +148,68 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     info.update(mode="mesh", azimuth=None, wall_s=time.perf_counter() - t0)
     runs.append(info)
     grasps.append(g)
+    return runs, grasps, posed
 
-    # one model per part: exact near every top grasp (object frame)
-    Pinv = np.linalg.inv(P)
-    poses = [Pinv @ g.gripper2table for g in grasps if g is not None]
-    qs = [g.joints for g in grasps if g is not None]
-    t0 = time.perf_counter()
+
+def execution_model(gripper: Any, sim_mesh: Any, P: np.ndarray | None,
+                    grasps: list[ExecGrasp | None],
+                    extra: list[tuple[np.ndarray, list[ExecGrasp | None]]] | None = None
+                    ) -> Any:
+    """The cell model of the part, its decomposition exact near every grasp (each set of
+    grasps given with the part pose it was planned at)."""
+    sets = ([(P, grasps)] if P is not None else []) + list(extra or [])
+    poses, qs = [], []
+    for Pk, gk in sets:
+        Pinv = np.linalg.inv(Pk)
+        poses += [Pinv @ g.gripper2table for g in gk if g is not None]
+        qs += [g.joints for g in gk if g is not None]
     region, free = grasp_space(gripper, sim_mesh, poses, qs) if poses else (None, None)
-    cm = build_cell_model(gripper, [sim_mesh], regions=[region], frees=[free])
-    model_s = time.perf_counter() - t0
+    return build_cell_model(gripper, [sim_mesh], regions=[region], frees=[free])
+
+
+def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
+           samples: int, completion: str = "ridge") -> dict[str, Any]:
+    mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
+    assert mesh is not None, obj["file"]
+    sim_mesh, dev_mm = sim_geometry(mesh)
+    P0 = resting_pose(mesh)
+    # settled by physics (the part decomposed whole, as the pick run does): a stable pose
+    # of the triangle mesh need not be one of the simulated part (a toy car rocks on its
+    # wheels); the settled pose is the truth the cameras see and the hand meets
+    t0 = time.perf_counter()
+    whole = CellSim(build_cell_model(gripper, [sim_mesh]))
+    whole.set_part_pose(0, P0)
+    settle_s = whole.settle(max_time=3.0)
+    P = whole.part_pose(0)
+    settle_mm, settle_deg = pose_change(P0, P)
+    settle_wall = time.perf_counter() - t0
+    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0),
+                     completion=completion)
+    runs, grasps, posed = plan_all(gripper, mesh, P, azimuths, cfg)
+    # one model per part: exact near every top grasp (object frame). A part at rest in the
+    # coarse whole-part model need not be at rest in this one (a toy car rolls 1.7 mm on
+    # wheels decomposed otherwise): then it is settled in this model, seen and planned
+    # again there, and the model rebuilt exact near the grasps of both rounds
+    t0 = time.perf_counter()
+    cm = execution_model(gripper, sim_mesh, P, grasps)
     rest = CellSim(cm)
     rest.set_part_pose(0, P)
     _, mm, deg = rest.rest_check()
+    replanned = None
+    if mm > 1.0 or deg > 2.0:
+        again = CellSim(cm)
+        again.set_part_pose(0, P)
+        again.settle(max_time=3.0)
+        P2 = again.part_pose(0)
+        replanned = {"moved_mm": mm, "moved_deg": deg,
+                     "settled_again": [float(x) for x in pose_change(P, P2)]}
+        runs2, grasps2, posed = plan_all(gripper, mesh, P2, azimuths, cfg)
+        cm = execution_model(gripper, sim_mesh, None, [], extra=[(P, grasps), (P2, grasps2)])
+        P, runs, grasps = P2, runs2, grasps2
+        rest = CellSim(cm)
+        rest.set_part_pose(0, P)
+        _, mm, deg = rest.rest_check()
+    model_s = time.perf_counter() - t0
     for info, g in zip(runs, grasps, strict=True):
         if g is None:
             info.update(success=False, kind="no_grasp", reason=info.get("error",
@@ -195,7 +233,7 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
             "sim_faces": len(sim_mesh.faces), "faces": len(mesh.faces),
             "sim_mesh_deviation_mm": dev_mm,
             "settle": {"simulated_s": settle_s, "moved_mm": settle_mm, "moved_deg": settle_deg,
-                       "wall_s": settle_wall}}
+                       "wall_s": settle_wall}, "replanned": replanned}
 
 
 def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
@@ -268,9 +306,15 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
                 cells.append(cell + (" (moved on approach)" if r.get("notes") else ""))
             fp = " x ".join(f"{x:.0f}" for x in row["footprint_mm"])
             st = row.get("settle", {})
+            again = row.get("replanned")
+            extra = ("" if not again else
+                     f"; not at rest in the execution model ({again['moved_mm']:.1f} mm / "
+                     f"{again['moved_deg']:.1f} deg): settled there "
+                     f"({again['settled_again'][0]:.1f} mm / "
+                     f"{again['settled_again'][1]:.1f} deg), seen and planned again")
             lines.append(f"| {row['object']} | {row['height_mm']:.0f}, {fp} | "
                          f"{st.get('moved_mm', float('nan')):.1f} mm / "
-                         f"{st.get('moved_deg', float('nan')):.1f} deg | "
+                         f"{st.get('moved_deg', float('nan')):.1f} deg{extra} | "
                          + " | ".join(cells) + " |")
         kinds = Counter(r.get("kind") for row in rows for r in row["runs"]
                         if not r.get("success"))

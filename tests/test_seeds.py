@@ -163,8 +163,9 @@ def test_column_seeds_come_down_beside_the_part(gripper):
     reach = jaw_reach(gripper)
     mesh = bars([(0.0, 0.012), (0.06, 0.012), (0.06 + 0.017, 0.012)])
     pts = np.asarray(trimesh.sample.sample_surface_even(mesh, 30000, seed=0)[0])
-    poses, joints = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0),
-                                 clearance=0.001)
+    poses, joints, seen = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0),
+                                       clearance=0.001)
+    assert seen.all()  # no observed flags: every point counts as seen
     assert len(poses) >= 20
     a = np.asarray(gripper.approach, dtype=np.float64)
     lone = 0
@@ -202,7 +203,7 @@ def test_no_column_seed_on_a_part_wider_than_the_jaw(gripper):
     wide = trimesh.creation.box([reach.gap_hi + 0.01, reach.gap_hi + 0.01, 0.02])
     wide.apply_translation([0, 0, 0.01])
     pts = np.asarray(trimesh.sample.sample_surface_even(wide, 20000, seed=0)[0])
-    poses, _ = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
+    poses, _, _ = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
     # the corners: a diagonal closing line across a corner is narrower than the jaw
     for T in poses:
         cc = T[:3, 3]
@@ -215,7 +216,7 @@ def test_column_seeds_meet_a_tall_part_at_its_middle_height(gripper):
     reach = jaw_reach(gripper)
     mesh = bars([(0.0, 0.012)], height=0.030, length=0.04)
     pts = np.asarray(trimesh.sample.sample_surface_even(mesh, 20000, seed=0)[0])
-    poses, joints = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
+    poses, joints, _ = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0))
     across = 0
     for T, q in zip(poses, joints, strict=True):
         c = T[:3, :3] @ gripper.closing_axis(q)
@@ -225,3 +226,29 @@ def test_column_seeds_meet_a_tall_part_at_its_middle_height(gripper):
             assert cc[2] == pytest.approx(0.015, abs=0.0015)
     assert across >= 3
     assert 0.001 + reach.tip_ahead < 0.015 - 0.0015
+
+
+def test_column_seeds_flag_features_seen_at_both_ends(gripper):
+    """The lone bar with the points of its -x half marked unseen (completed): seeds across
+    it (closing along x) have one end unseen and are not flagged; seeds closing along it
+    are flagged when the middle of the patches lies over the seen half."""
+    reach = jaw_reach(gripper)
+    mesh = bars([(0.0, 0.012)], length=0.016)
+    pts = np.asarray(trimesh.sample.sample_surface_even(mesh, 20000, seed=0)[0])
+    observed = pts[:, 0] > 0.0
+    poses, joints, seen = column_seeds(pts, TABLE, gripper, reach, np.random.default_rng(0),
+                                       observed=observed)
+    across = along = 0
+    for T, q, s in zip(poses, joints, seen, strict=True):
+        c = T[:3, :3] @ gripper.closing_axis(q)
+        if abs(c[0]) > 0.99:
+            across += 1
+            assert not s
+        elif abs(c[1]) > 0.99:
+            cc = T[:3, :3] @ gripper.contact_center(q) + T[:3, 3]
+            # the end cells' points mostly seen when the patches' middle lies over the
+            # seen half (to a 1 mm cell)
+            if abs(cc[0]) > 0.001:
+                along += 1
+                assert s == (cc[0] > 0.0)
+    assert across >= 2 and along >= 2

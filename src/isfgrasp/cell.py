@@ -354,7 +354,7 @@ class CellConstraints:
         self._vert_link = np.concatenate([np.full(len(h), i) for i, h in enumerate(hulls)])
         self._seeds = (None if table is None else
                        SeedPool(gripper, plane=table, seed=config.plan.seed,
-                                clearance=config.table_clearance))
+                                clearance=config.table_clearance, observed=observed))
 
     # -- planner hooks
     def start_rotations(self, rng: np.random.Generator, n: int) -> Array:

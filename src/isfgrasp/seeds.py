@@ -190,11 +190,14 @@ def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper:
 
 
 def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
-                 rng: np.random.Generator, *, n: int = 400, clearance: float = 0.001,
-                 margin: float = 0.002, angles: int = 12, cell: float = 0.001,
-                 row_step: float = 0.002) -> tuple[Array, Array]:
+                 rng: np.random.Generator, *, observed: NDArray[np.bool_] | None = None,
+                 n: int = 400, clearance: float = 0.001, margin: float = 0.002,
+                 angles: int = 12, cell: float = 0.001, row_step: float = 0.002
+                 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Up to ``n`` top-down start poses whose open fingers come down beside the part:
-    ``(m, 4, 4)`` gripper2object (the points' frame) and joints ``(m, k)``.
+    ``(m, 4, 4)`` gripper2object (the points' frame), joints ``(m, k)`` and, per seed,
+    whether most points at both ends of the feature were seen (``observed``, one flag per
+    point; all seen when ``None``): the jaw's width there was measured, not completed.
 
     The hand goes straight down the table normal. For each of ``angles`` closing
     directions in the table plane the points are rasterised (``cell``) onto the plane;
@@ -212,9 +215,12 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
     ``clearance`` above the table. The palm is not tested here: the start collision test
     of :class:`SeedPool` is."""
     pts = np.asarray(points, dtype=np.float64)
-    empty = np.zeros((0, 4, 4)), np.zeros((0, len(gripper.lower)))
+    empty = (np.zeros((0, 4, 4)), np.zeros((0, len(gripper.lower))),
+             np.zeros(0, dtype=np.bool_))
     if not len(pts) or reach.gap_hi <= 2 * margin:
         return empty
+    obs = (np.ones(len(pts)) if observed is None
+           else np.asarray(observed, dtype=np.float64).reshape(len(pts)))
     up = np.asarray(plane[:3], dtype=np.float64)
     lo = np.asarray(gripper.lower, dtype=np.float64)
     hi = np.asarray(gripper.upper, dtype=np.float64)
@@ -232,7 +238,7 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
     hgt = pts @ up + float(plane[3])
     base = pts - np.outer(hgt, up)  # dropped onto the plane
     step = max(1, int(round(row_step / cell)))
-    found: list[tuple[Array, Array, float]] = []
+    found: list[tuple[Array, Array, float, bool]] = []
     for th in np.arange(angles) * (np.pi / angles):
         d = np.cos(th) * b1 + np.sin(th) * b2
         e = np.cross(up, d)
@@ -246,6 +252,8 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
         hsum = np.bincount(flat, weights=hgt, minlength=nv * nu).reshape(nv, nu)
         cum = np.vstack([np.zeros((1, nu), dtype=np.int64), np.cumsum(count, axis=0)])
         hcum = np.vstack([np.zeros((1, nu)), np.cumsum(hsum, axis=0)])
+        ocum = np.vstack([np.zeros((1, nu)), np.cumsum(
+            np.bincount(flat, weights=obs, minlength=nv * nu).reshape(nv, nu), axis=0)])
         for r in range(0, nv, step):
             a0, a1 = max(r - band, 0), min(r + band + 1, nv)
             line = (cum[a1] - cum[a0]) > 0
@@ -267,15 +275,17 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
                 ends = [s0 + int(hit[0]), s0 + int(hit[-1])]
                 n_end = cum[c1, ends] - cum[c0, ends]
                 meet = float(np.mean((hcum[c1, ends] - hcum[c0, ends]) / n_end))
+                seen = bool(np.all((ocum[c1, ends] - ocum[c0, ends]) >= 0.5 * n_end))
                 sign = 1.0 if rng.random() < 0.5 else -1.0
                 mid = uc * d + vc * e + (max(lowest, meet) - float(plane[3])) * up
-                found.append((mid, sign * d, width))
+                found.append((mid, sign * d, width, seen))
     if not found:
         return empty
     pick = rng.permutation(len(found))[:n]
-    poses, joints = [], []
+    poses, joints, seen_ends = [], [], []
     for i in pick.tolist():
-        mid, d, width = found[i]
+        mid, d, width, seen = found[i]
+        seen_ends.append(seen)
         s = np.clip((width + 2 * margin - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
         q = lo + s * (hi - lo)
         R = _frame(reach.approach, reach.closing, -up, d)
@@ -284,7 +294,7 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
         T[:3, 3] = mid - R @ gripper.contact_center(q)
         poses.append(T)
         joints.append(q)
-    return np.stack(poses), np.stack(joints)
+    return np.stack(poses), np.stack(joints), np.asarray(seen_ends, dtype=np.bool_)
 
 
 def _runs(line: NDArray[np.bool_], need: int) -> list[tuple[int, int]]:
@@ -335,14 +345,17 @@ def _local_axis(tree: KDTree, pts: Array, nrm: Array, p: Array, d: Array, radius
 class SeedPool:
     """The seeds of ``gripper`` on the planner's current scene, by nearest cluster centre,
     computed when a scene is first drawn from (``plane``, ``seed``, ``clearance``: see
-    :func:`antipodal_seeds`). A seed whose open hand collides with the part at the start is
-    skipped when drawn (checked then, not for every seed). ``reach`` is None (and nothing
-    is drawn) for a gripper without two fingers."""
+    :func:`antipodal_seeds`; with a plane, :func:`column_seeds` too). With ``observed``
+    (per point of the scene, whether a camera saw it), the column seeds whose feature was
+    seen at both ends are drawn first. A seed whose open hand collides with the part at
+    the start is skipped when drawn (checked then, not for every seed). ``reach`` is None
+    (and nothing is drawn) for a gripper without two fingers."""
 
     def __init__(self, gripper: Gripper, *, plane: Array | None, seed: int,
-                 clearance: float = 0.001) -> None:
+                 clearance: float = 0.001, observed: NDArray[np.bool_] | None = None) -> None:
         self.gripper = gripper
         self.plane = plane
+        self.observed = observed
         self.seed = seed
         self.clearance = clearance
         self.reach = jaw_reach(gripper)
@@ -350,6 +363,7 @@ class SeedPool:
         self.poses = np.zeros((0, 4, 4))
         self.joints = np.zeros((0, len(gripper.lower)))
         self.by_cluster: dict[int, list[int]] = {}
+        self.first: dict[int, list[int]] = {}
 
     def _build(self, scene: Scene) -> None:
         assert self.reach is not None
@@ -358,19 +372,25 @@ class SeedPool:
         self.poses, self.joints = antipodal_seeds(
             scene.prepared.points, scene.prepared.normals, self.plane, g, self.reach,
             np.random.default_rng([self.seed, 2]), clearance=self.clearance)
+        preferred = np.zeros(len(self.poses), dtype=np.bool_)
         if self.plane is not None:
-            cp, cq = column_seeds(scene.prepared.points, self.plane, g, self.reach,
-                                  np.random.default_rng([self.seed, 4]),
-                                  clearance=self.clearance)
+            obs = self.observed
+            if obs is not None and len(obs) != len(scene.prepared.points):
+                obs = None  # not this scene's points
+            cp, cq, seen = column_seeds(scene.prepared.points, self.plane, g, self.reach,
+                                        np.random.default_rng([self.seed, 4]), observed=obs,
+                                        clearance=self.clearance)
             self.poses = np.concatenate([self.poses, cp])
             self.joints = np.concatenate([self.joints, cq])
-        self.by_cluster = {}
+            preferred = np.concatenate([preferred, seen & (obs is not None)])
+        self.by_cluster, self.first = {}, {}
         if len(self.poses):
             mids = np.stack([T[:3, :3] @ g.contact_center(q) + T[:3, 3]
                              for T, q in zip(self.poses, self.joints, strict=True)])
             _, near = KDTree(np.ascontiguousarray(scene.centres)).query(mids, k=1)
             for i, c in enumerate(np.asarray(near).ravel().tolist()):
-                self.by_cluster.setdefault(int(c), []).append(i)
+                (self.first if preferred[i] else self.by_cluster).setdefault(
+                    int(c), []).append(i)
 
     def draw(self, scene: Scene, cluster: int, rng: np.random.Generator
              ) -> tuple[Array, Array] | None:
@@ -380,11 +400,12 @@ class SeedPool:
             return None
         if self.scene is not scene:
             self._build(scene)
-        left = self.by_cluster.get(cluster)
-        while left:
-            i = left.pop(int(rng.integers(len(left))))
-            if not scene.collider.check(self.poses[i], self.joints[i]).collision:
-                return self.poses[i].copy(), self.joints[i].copy()
+        for pool in (self.first, self.by_cluster):
+            left = pool.get(cluster)
+            while left:
+                i = left.pop(int(rng.integers(len(left))))
+                if not scene.collider.check(self.poses[i], self.joints[i]).collision:
+                    return self.poses[i].copy(), self.joints[i].copy()
         return None
 
 
