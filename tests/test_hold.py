@@ -12,7 +12,6 @@ from isfgrasp.hold import (
     Contacts,
     _edge_wrenches,
     _unit_grip_highs,
-    finger_contacts,
     gravity_directions,
     mass_properties,
     required_grip_force,
@@ -163,46 +162,3 @@ def test_mass_properties_of_a_box() -> None:
     inside_out.invert()
     assert mass_properties(inside_out, 1000.0)[0] == pytest.approx(m)
     assert mass_properties(box, 1000.0, mass=0.5)[0] == 0.5
-
-
-def test_a_cloud_edge_on_a_flat_pad_takes_the_pad_normal() -> None:
-    """Flat pads close on the 3 mm sides of a plate. In the mesh the sides' normals are
-    exact; in the cloud every point has the normal of the plate's top or bottom face (what
-    an estimate from the neighbourhood gives on a thin edge). The contacts on the pads take
-    the pads' normal there, and the cloud's grasp needs the mesh's grip force."""
-    from isfgrasp.builtin import builtin_gripper_path
-    from isfgrasp.gripper import load_gripper
-    from isfgrasp.objects import object_from_mesh, object_from_points
-    from isfgrasp.planner import PlanConfig, Planner
-    from isfgrasp.quality import settle
-    from isfgrasp.seeds import _frame, jaw_reach
-
-    g = load_gripper(builtin_gripper_path("flat"))
-    reach = jaw_reach(g)
-    plate = trimesh.creation.box([0.02, 0.03, 0.003])
-    planner = Planner(g, PlanConfig())
-    mesh_scene = planner.prepare(object_from_mesh(plate))
-    pts = mesh_scene.prepared.points
-    faces = np.where(pts[:, 2:3] >= 0.0, [[0.0, 0.0, 1.0]], [[0.0, 0.0, -1.0]])
-    cloud_scene = planner.prepare(object_from_points(pts, faces))
-    q = np.asarray(g.upper, dtype=np.float64)
-    R = _frame(reach.approach, reach.closing, np.array([0.0, 0.0, -1.0]),
-               np.array([1.0, 0.0, 0.0]))
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = -R @ g.contact_center(q)
-    forces = []
-    for scene in (mesh_scene, cloud_scene):
-        st = settle(scene.collider, T, q)
-        c = finger_contacts(scene.collider, st.gripper2object, st.joints, distance=0.001)
-        assert all(len(p) for p in c.points)
-        for n in c.normals:  # across the jaw, as the sides' normals (a mesh's corner
-            # samples may take the top face's)
-            assert np.mean(np.abs(n[:, 0]) > 0.95) > 0.8
-        forces.append(required_grip_force(c, np.zeros(3), 0.5))
-    assert not cloud_scene.collider.has_mesh and mesh_scene.collider.has_mesh
-    # the cloud's own normals near the contacts are the faces', across the jaw's squeeze
-    near = np.abs(np.abs(cloud_scene.prepared.points[:, 0]) - 0.01) < 0.0005
-    assert np.all(np.abs(cloud_scene.prepared.normals[near][:, 2]) > 0.99)
-    assert np.isfinite(forces[0])
-    assert forces[1] == pytest.approx(forces[0], rel=0.25)

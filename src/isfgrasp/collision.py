@@ -396,7 +396,6 @@ class Collider:
         t = gripper.table
         self.kinematics = (t.origins, t.axes, t.types, t.actuated, t.multiplier, t.offset,
                            t.chain_start)
-        self._patch_rows: dict[int, NDArray[np.bool_]] = {}
         geo = self.geometry
         self.guard_rows = np.concatenate([
             np.flatnonzero(geo.sample_link == i)[
@@ -425,32 +424,6 @@ class Collider:
                         self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
                         nn)
         return sd, d, nn
-
-    @property
-    def has_mesh(self) -> bool:
-        """Whether the object is a mesh (exact surface and normals) rather than a cloud."""
-        return self._object is not None
-
-    def on_patch(self, finger: int) -> NDArray[np.bool_]:
-        """Per collision sample of finger ``finger``'s link (the rows of
-        ``geometry.sample_link`` for it, in order): whether it lies on the finger's contact
-        patch (within 0.8 mm of a patch point, its normal within 25 degrees of the patch's
-        there) rather than on a rim or the back of the link (remembered)."""
-        hit = self._patch_rows.get(finger)
-        if hit is None:
-            from pykdtree.kdtree import KDTree
-
-            f = self.gripper.fingers[finger]
-            geo = self.geometry
-            slot = int(np.flatnonzero(geo.links == f.link_index)[0])
-            rows = np.flatnonzero(geo.sample_link == slot)
-            d, j = KDTree(np.ascontiguousarray(f.points)).query(
-                np.ascontiguousarray(geo.samples[rows]), k=1)
-            j = np.asarray(j).ravel().astype(np.int64)
-            agree = np.einsum("mi,mi->m", geo.sample_normals[rows], f.normals[j])
-            hit = (np.asarray(d).ravel() < 0.0008) & (agree > np.cos(np.radians(25.0)))
-            self._patch_rows[finger] = hit
-        return hit
 
     def object_in_links(self, gripper2object: Array, q: Array, *, points: Array | None = None,
                         active: NDArray[np.bool_] | None = None,

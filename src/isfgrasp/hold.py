@@ -59,7 +59,6 @@ Array = NDArray[np.float64]
 GRAVITY = 9.81
 KAPPA = 2.0  # a finger's contacts carry at most this many times the grip force in total
 MIN_APPROACH = 0.4
-EDGE_ANGLE_DEG = 30.0  # clouds: a contact whose normal differs more from the patch's is an edge
 
 
 def gravity_directions() -> Array:
@@ -204,9 +203,7 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
     as the finger closes (1 face-on; at least ``MIN_APPROACH``, so a wall the finger slides
     along counts only when it already touches; points that recede do not count).
     Projected onto the surface, with the object's outward normal there and their closing
-    velocities (see :class:`Contacts`). On a cloud, a patch sample whose surface normal
-    differs from the patch's by more than ``EDGE_ANGLE_DEG`` touches an edge of the part
-    (the cloud's normal there is the larger face's) and takes the patch's normal."""
+    velocities (see :class:`Contacts`)."""
     from .collision import NEAR
 
     g = collider.gripper
@@ -234,21 +231,12 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
         drive += np.linalg.norm(Jc, axis=0)
     sign = np.where(inward_motion >= 0, 1.0, -1.0)
     pts, nrm, vel = [], [], []
-    edge_cos = np.cos(np.radians(EDGE_ANGLE_DEG))
-    for fi, (f, Jc) in enumerate(zip(g.fingers, centroid_jac, strict=True)):
+    for f, Jc in zip(g.fingers, centroid_jac, strict=True):
         slot = int(np.flatnonzero(geo.links == f.link_index)[0])
         rows = np.flatnonzero(geo.sample_link == slot)
         sd, d, nn = collider.link_sample_distances(T, q, rows=rows)
         near = np.flatnonzero((np.abs(sd) <= distance) & (d < NEAR))
         n = index.normals[nn[near]]
-        if not collider.has_mesh and len(near):
-            # A cloud's normal near an edge of the part is that of the larger face around
-            # it (the estimate's neighbourhood); where such a point meets the smooth patch
-            # the contact is the part's edge on the patch, and takes the patch's normal.
-            Rl = (T @ poses[f.link_index])[:3, :3]
-            fn = -(geo.sample_normals[rows[near]] @ Rl.T)
-            swap = collider.on_patch(fi)[near] & (np.einsum("mi,mi->m", n, fn) < edge_cos)
-            n = np.where(swap[:, None], fn, n)
         local = geo.samples[rows[near]]
         J = np.einsum("ij,mjk->mik", R,
                       g.table.point_jacobian(f.link_index, q, local)) * sign[None, None, :]
