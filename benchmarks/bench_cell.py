@@ -151,13 +151,10 @@ def plan_all(gripper: Any, mesh: Any, P: np.ndarray, azimuths: list[float], cfg:
     return runs, grasps, posed
 
 
-def execution_model(gripper: Any, sim_mesh: Any, P: np.ndarray | None,
-                    grasps: list[ExecGrasp | None],
-                    extra: list[tuple[np.ndarray, list[ExecGrasp | None]]] | None = None
-                    ) -> Any:
-    """The cell model of the part, its decomposition exact near every grasp (each set of
-    grasps given with the part pose it was planned at)."""
-    sets = ([(P, grasps)] if P is not None else []) + list(extra or [])
+def execution_model(gripper: Any, sim_mesh: Any,
+                    sets: list[tuple[np.ndarray, list[ExecGrasp | None]]]) -> Any:
+    """The cell model of the part, its decomposition exact near every grasp (``sets``:
+    each part pose with the grasps planned at it)."""
     poses, qs = [], []
     for Pk, gk in sets:
         Pinv = np.linalg.inv(Pk)
@@ -191,7 +188,7 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     # wheels decomposed otherwise): then it is settled in this model, seen and planned
     # again there, and the model rebuilt exact near the grasps of both rounds
     t0 = time.perf_counter()
-    cm = execution_model(gripper, sim_mesh, P, grasps)
+    cm = execution_model(gripper, sim_mesh, [(P, grasps)])
     rest = CellSim(cm)
     rest.set_part_pose(0, P)
     _, mm, deg = rest.rest_check()
@@ -204,7 +201,7 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
         replanned = {"moved_mm": mm, "moved_deg": deg,
                      "settled_again": [float(x) for x in pose_change(P, P2)]}
         runs2, grasps2, posed = plan_all(gripper, mesh, P2, azimuths, cfg)
-        cm = execution_model(gripper, sim_mesh, None, [], extra=[(P, grasps), (P2, grasps2)])
+        cm = execution_model(gripper, sim_mesh, [(P, grasps), (P2, grasps2)])
         P, runs, grasps = P2, runs2, grasps2
         rest = CellSim(cm)
         rest.set_part_pose(0, P)

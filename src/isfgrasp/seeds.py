@@ -29,6 +29,7 @@ cluster centre and hands out those that do not collide at the start.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -113,6 +114,30 @@ def _frame(a: Array, c: Array, a_w: Array, c_w: Array) -> Array:
     return np.asarray(W @ B.T)
 
 
+def _jaw_opening(gripper: Gripper, reach: JawReach) -> Callable[[float], Array]:
+    """Joints that open the jaw so the patches' inner surfaces stand ``gap`` apart (the
+    gap is close to linear in the joints between the limits; clamped to them)."""
+    lo = np.asarray(gripper.lower, dtype=np.float64)
+    hi = np.asarray(gripper.upper, dtype=np.float64)
+    g_lo = _gap(gripper, lo, reach.closing)
+    g_hi = _gap(gripper, hi, reach.closing)
+
+    def joints(gap: float) -> Array:
+        s = np.clip((gap - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
+        return np.asarray(lo + s * (hi - lo))
+
+    return joints
+
+
+def _seed_pose(gripper: Gripper, R: Array, q: Array, mid: Array) -> Array:
+    """The base pose with rotation ``R`` that puts the contact centre at joints ``q`` on
+    ``mid``."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = mid - R @ gripper.contact_center(q)
+    return T
+
+
 def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper: Gripper,
                     reach: JawReach, rng: np.random.Generator, *, n: int = 400,
                     clearance: float = 0.001, tube: float = 0.0015,
@@ -160,17 +185,10 @@ def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper:
     keep_i = np.flatnonzero(keep)[:n]
     if not len(keep_i):
         return empty
-    lo = np.asarray(gripper.lower, dtype=np.float64)
-    hi = np.asarray(gripper.upper, dtype=np.float64)
-    g_lo = _gap(gripper, lo, reach.closing)
-    g_hi = _gap(gripper, hi, reach.closing)
+    opening = _jaw_opening(gripper, reach)
     poses, joints = [], []
     for i in keep_i:
-        # open the jaw to the part's width plus a few millimetres (the gap is close to
-        # linear in the joints between the limits)
-        s = np.clip((width[i] + 0.004 - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
-        q = lo + s * (hi - lo)
-        cc = gripper.contact_center(q)
+        q = opening(float(width[i]) + 0.004)  # the part's width plus a few millimetres
         p = pts[pick[i]]
         mid = p + 0.5 * width[i] * d[i]
         if plane is not None:
@@ -181,10 +199,7 @@ def antipodal_seeds(points: Array, normals: Array, plane: Array | None, gripper:
             rotations = [_frame(reach.patch, reach.closing, e, d[i]),
                          _frame(reach.patch, reach.closing, -e, d[i])]
         for R in rotations:
-            T = np.eye(4)
-            T[:3, :3] = R
-            T[:3, 3] = mid - R @ cc
-            poses.append(T)
+            poses.append(_seed_pose(gripper, R, q, mid))
             joints.append(q)
     return np.stack(poses), np.stack(joints)
 
@@ -282,17 +297,13 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
     if not found:
         return empty
     pick = rng.permutation(len(found))[:n]
+    opening = _jaw_opening(gripper, reach)
     poses, joints, seen_ends = [], [], []
     for i in pick.tolist():
         mid, d, width, seen = found[i]
         seen_ends.append(seen)
-        s = np.clip((width + 2 * margin - g_lo) / max(g_hi - g_lo, 1e-9), 0.0, 1.0)
-        q = lo + s * (hi - lo)
-        R = _frame(reach.approach, reach.closing, -up, d)
-        T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = mid - R @ gripper.contact_center(q)
-        poses.append(T)
+        q = opening(width + 2 * margin)
+        poses.append(_seed_pose(gripper, _frame(reach.approach, reach.closing, -up, d), q, mid))
         joints.append(q)
     return np.stack(poses), np.stack(joints), np.asarray(seen_ends, dtype=np.bool_)
 
@@ -376,7 +387,8 @@ class SeedPool:
         if self.plane is not None:
             obs = self.observed
             if obs is not None and len(obs) != len(scene.prepared.points):
-                obs = None  # not this scene's points
+                raise ValueError(f"observed has {len(obs)} flags for "
+                                 f"{len(scene.prepared.points)} scene points")
             cp, cq, seen = column_seeds(scene.prepared.points, self.plane, g, self.reach,
                                         np.random.default_rng([self.seed, 4]), observed=obs,
                                         clearance=self.clearance)
