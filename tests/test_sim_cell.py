@@ -347,17 +347,23 @@ def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,
     from isfgrasp.cli import main
 
     monkeypatch.setenv("ISFGRASP_CACHE", str(cache.parent))
-    part = tmp_path / "cube.stl"
+    part, part_m = tmp_path / "cube.stl", tmp_path / "cube_m.stl"
     pick_parts()[0].apply_scale(1000.0).export(part)  # millimetres
+    pick_parts()[1].export(part_m)  # metres
     out, png = tmp_path / "pick.json", tmp_path / "pick.png"
-    assert main(["pick", str(part), "--gripper", str(flat.path), "--scale", "0.001",
-                 "--samples", "30", "--max-attempts", "1", "-o", str(out),
+    assert main(["pick", str(part), str(part_m), "--gripper", str(flat.path), "--scale",
+                 "0.001", "1", "--samples", "30", "--max-attempts", "1", "-o", str(out),
                  "--image", str(png)]) == 0
     doc = json.loads(out.read_text())
     assert doc["format"] == "isfgrasp.pickreport/1" and len(doc["attempts"]) == 1
     assert abs(doc["parts"][0]["mass_kg"] - 1000 * 0.022 * 0.024 * 0.026) < 1e-6
+    assert abs(doc["parts"][1]["mass_kg"] - 1000 * 0.020 * 0.025 * 0.023) < 1e-6
     assert png.read_bytes().startswith(b"\x89PNG")
-    assert "of 1 parts in 1 attempts" in capsys.readouterr().err
+    assert "of 2 parts in 1 attempts" in capsys.readouterr().err
+    # three scales for two parts: refused before any work
+    assert main(["pick", str(part), str(part_m), "--gripper", "flat", "--scale", "1", "1",
+                 "1", "-o", str(tmp_path / "three.json")]) == 2
+    assert not (tmp_path / "three.json").exists()
     assert main(["pick", str(tmp_path / "none.stl"), "--gripper", "flat", "-o",
                  str(tmp_path / "none.json")]) == 2
     assert not (tmp_path / "none.json").exists()

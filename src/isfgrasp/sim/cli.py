@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..errors import InputError
 from .report import GraspSimResult, write_sim_report
 from .simulate import simulate_grasps
 
@@ -86,8 +87,9 @@ def add_pick_parser(sub: Any) -> None:
     p = sub.add_parser("pick", help="drop parts on a table and pick them one by one (MuJoCo)")
     p.add_argument("parts", type=Path, nargs="+", metavar="PART", help="part meshes")
     p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
-    p.add_argument("--scale", type=float, default=1.0,
-                   help="factor from the parts' file units to metres (default 1)")
+    p.add_argument("--scale", type=float, nargs="+", default=[1.0], metavar="S",
+                   help="factor from the parts' file units to metres: one for every part, "
+                   "or one per part in their order (default 1)")
     p.add_argument("--views", type=int, choices=[1, 2], default=1, help="cameras (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of drop, noise, planner")
     p.add_argument("--samples", type=int, default=60, help="ISF samples per pick (default 60)")
@@ -112,10 +114,16 @@ def pick_command(args: argparse.Namespace) -> int:
     from ..validate import check_outputs
 
     check_outputs(**{"-o": args.output, "--image": args.image})  # before any work
+    scales = list(args.scale)
+    if len(scales) == 1:
+        scales *= len(args.parts)
+    if len(scales) != len(args.parts):
+        raise InputError(f"{len(args.scale)} scales for {len(args.parts)} parts.",
+                         field="--scale", fix="give one scale for every part, or one per part")
     cfg = PickConfig(views=args.views, max_attempts=args.max_attempts)
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
                       table=(0.0, 0.0, 1.0, 0.0))
-    report = pick([(p, args.scale) for p in args.parts], args.gripper, views=args.views,
+    report = pick(list(zip(args.parts, scales, strict=True)), args.gripper, views=args.views,
                   seed=args.seed, planner=args.planner, config=cfg, cell_config=cell,
                   progress=line)
     doc = pick_dict(report)
