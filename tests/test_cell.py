@@ -207,6 +207,22 @@ def test_mass_of_a_segmented_box_within_ten_percent(views: int) -> None:
     assert obs.table is not None and abs(obs.table[3]) < 0.0005
 
 
+@pytest.mark.parametrize("views", [1, 2])
+def test_two_touching_bars_in_an_l_weigh_as_the_two(views: int) -> None:
+    # one segment (they touch), weighed as the sum of the bars: the convex hull of the L
+    # would more than double it
+    a = box([0.06, 0.012, 0.012], centre_xy=(0.0, 0.0))
+    b = box([0.012, 0.06, 0.012], centre_xy=(0.036, 0.024))
+    vs = [view([table_mesh(), a, b], 30.0 + 180.0 * k, seed=k, size=(640, 480))
+          for k in range(views)]
+    obs = observe(vs, CellConfig())
+    assert len(obs.segments) == 1
+    true = 1000 * (a.volume + b.volume)
+    assert obs.segments[0]["mass_kg"] == pytest.approx(true, rel=0.10)
+    com = (a.volume * a.center_mass + b.volume * b.center_mass) / (a.volume + b.volume)
+    assert np.linalg.norm(np.asarray(obs.segments[0]["com"]) - com) < 0.003
+
+
 def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> None:
     part = box([0.02, 0.016, 0.024])
     cam = orbit_camera([0, 0, 0.01], 0.4, 45, 90.0, width=320, height=240)

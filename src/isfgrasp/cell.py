@@ -233,8 +233,8 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
                          "mirror_contradiction": float(contra), "mass_kg": m,
                          "com": com, "centroid": sp.mean(axis=0)})
     if pc.object_mass is None:
-        log.warning("part masses estimated from the seen points at %g kg/m^3 (the hull of "
-                    "each part down to the table: %s g); pass --mass if it is known",
+        log.warning("part masses estimated from the seen points at %g kg/m^3 (heights over "
+                    "the table: %s g); pass --mass if it is known",
                     pc.density, ", ".join(f"{s['mass_kg'] * 1e3:.1f}" for s in seg_info))
     return Observation(table, np.ascontiguousarray(np.concatenate(comp_p)),
                        np.ascontiguousarray(np.concatenate(comp_n)), np.concatenate(comp_l),

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from pykdtree.kdtree import KDTree
 
 from .gripper import Gripper
+from .tabletop import plane_basis
 
 if TYPE_CHECKING:
     from .planner import Scene
@@ -246,9 +247,7 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
     need = int(np.ceil((thick + margin + 0.0005) / cell))
     band = int(np.ceil((half + 0.0005) / cell))
     core = max(1, int(round(0.6 * half / cell)))
-    b1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    b1 /= np.linalg.norm(b1)
-    b2 = np.cross(up, b1)
+    b1, b2 = plane_basis(plane)
     lowest = clearance + reach.tip_ahead  # height of the contact centre
     hgt = pts @ up + float(plane[3])
     base = pts - np.outer(hgt, up)  # dropped onto the plane

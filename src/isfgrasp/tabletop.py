@@ -16,9 +16,9 @@ hidden side of each part, and its mass.
 - :func:`ridge_completion`: the hidden side by local symmetry: each side point reflected
   about the middle of the top of its own cross-section (follows curved and tapering parts);
   the same points are dropped.
-- :func:`segment_mass`: the mass and centre of mass of a segment from the convex hull of its
-  seen and completed points and of its lowest points dropped onto the table (the part rests
-  on it; its underside is never seen).
+- :func:`segment_mass`: the mass and centre of mass of a segment from a height map of its
+  seen and completed points over the table (the part rests on it; its underside is never
+  seen).
 
 Planes are ``(a, b, c, d)`` with ``(a, b, c)`` a unit normal pointing up, away from the
 table, and ``n . x + d = 0`` on it; ``n . x + d`` is a point's height above it.
@@ -39,7 +39,7 @@ from .errors import ObjectFormatError
 from .visibility import SeenSpace
 
 __all__ = ["fit_plane", "plane_from_coefficients", "Segments", "segment", "mirror_completion",
-           "ridge_completion", "segment_mass", "height"]
+           "ridge_completion", "segment_mass", "height", "plane_basis"]
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -303,28 +303,57 @@ def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpac
                                plane, seen, spacing, tolerance)
 
 
-def segment_mass(points: Array, plane: Array, *, density: float, low_share: float = 0.25
-                 ) -> tuple[float, Array, float]:
-    """``(mass kg, centre of mass (3,), volume m^3)`` of one part from the convex hull of
-    ``points`` (seen and completed) and of the points in its lowest ``low_share`` of height
-    dropped onto the table plane. Raises :class:`ObjectFormatError` for a flat segment."""
-    from scipy.spatial import ConvexHull, QhullError
+def plane_basis(plane: Array) -> tuple[Array, Array]:
+    """Two unit vectors spanning the plane, orthogonal to each other and to its normal
+    (``b1 x b2 = n``)."""
+    up = np.asarray(plane[:3], dtype=np.float64)
+    b1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    b1 /= np.linalg.norm(b1)
+    return b1, np.cross(up, b1)
 
-    pts = np.asarray(points, dtype=np.float64)
-    h = height(plane, pts)
-    low = h <= h.min() + low_share * (h.max() - h.min())
-    foot = pts[low] - h[low, None] * plane[:3]
-    allp = np.concatenate([pts, foot])
-    try:
-        hull = ConvexHull(allp)
-    except (QhullError, ValueError) as e:
-        raise ObjectFormatError(f"a part of {len(pts)} points has no volume ({e}).",
-                                field="mass", fix="pass the part's mass with --mass.") from None
-    vol = float(hull.volume)
-    # centroid of the hull solid: tetrahedra from an interior point
-    c0 = allp[hull.vertices].mean(axis=0)
-    tri = allp[hull.simplices]
-    v = np.abs(np.einsum("ij,ij->i", tri[:, 0] - c0,
-                         np.cross(tri[:, 1] - c0, tri[:, 2] - c0))) / 6.0
-    com = ((tri.sum(axis=1) + c0) / 4.0 * v[:, None]).sum(axis=0) / max(v.sum(), 1e-300)
-    return density * vol, com, vol
+
+def segment_mass(points: Array, plane: Array, *, density: float, cell: float = 0.001
+                 ) -> tuple[float, Array, float]:
+    """``(mass kg, centre of mass (3,), volume m^3)`` of one part lying on the table from
+    a height map of ``points`` (seen and completed): the points are rasterised onto the
+    plane in ``cell`` squares, each square is solid from the table up to its highest
+    point (the underside is never seen), gaps as wide as the points' median spacing on the
+    map are closed, and a square on the map's rim counts half (its points lie anywhere in
+    it: a box's edge falls on average half a cell into its rim squares). Unlike a convex
+    hull it does not bridge the space between two touching parts, or under a banana's
+    curve. Raises :class:`ObjectFormatError` for a flat segment."""
+    from scipy import ndimage
+
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    flat = ObjectFormatError(f"a part of {len(pts)} points has no volume (it lies flat on the "
+                             "table).", field="mass", fix="pass the part's mass with --mass.")
+    if len(pts) < 3:
+        raise flat
+    up = np.asarray(plane[:3], dtype=np.float64)
+    h = np.clip(height(plane, pts), 0.0, None)
+    b1, b2 = plane_basis(plane)
+    uv = np.stack([pts @ b1, pts @ b2], axis=1)
+    spacing = float(np.median(KDTree(uv).query(uv, k=2)[0][:, 1]))
+    r = max(1, int(np.ceil(spacing / cell)))
+    ij = np.floor(uv / cell).astype(np.int64)
+    origin = ij.min(axis=0) - (r + 1)
+    ij -= origin
+    top = np.zeros(tuple(int(x) for x in ij.max(axis=0) + r + 2))
+    np.maximum.at(top, (ij[:, 0], ij[:, 1]), h)
+    occ = top > 0.0
+    square = np.ones((2 * r + 1, 2 * r + 1), dtype=np.bool_)
+    filled = ndimage.binary_closing(occ, structure=square) & ~occ
+    top = np.where(filled, ndimage.grey_dilation(top, footprint=square), top)
+    occ |= filled
+    rim = occ & ~ndimage.binary_erosion(occ, structure=ndimage.generate_binary_structure(2, 1))
+    col = top * np.where(rim, 0.5, 1.0) * cell * cell
+    vol = float(col.sum())
+    if vol <= 0.0:
+        raise flat
+    ii, jj = np.nonzero(col)
+    w = col[ii, jj] / vol
+    u = (ii + origin[0] + 0.5) * cell
+    v = (jj + origin[1] + 0.5) * cell
+    mid = 0.5 * top[ii, jj] - float(plane[3])
+    com = (w @ u) * b1 + (w @ v) * b2 + (w @ mid) * up
+    return density * vol, np.asarray(com), vol
