@@ -25,8 +25,10 @@ attempts per cleared part, the failure kinds.
 Writes ``benchmarks/results/cell.md`` and ``cell.json`` with the machine's load.
 
 Usage: ``python benchmarks/bench_cell.py [--shared ../shared] [--objects bunny,dragon]
-[--azimuths 0,90] [--samples 60] [--scenes 3] [--skip-single] [--skip-clutter]
-[--clutter-views 1,2] [--completion ridge|mirror|both] [--out DIR]``.
+[--azimuths 0,90] [--samples 60] [--scenes 3] [--first-scene 0] [--skip-single]
+[--skip-clutter] [--clutter-views 1,2] [--completion ridge|mirror|both]
+[--normal-fit quadric|plane] [--seed 0] [--out DIR]``; ``--seed`` seeds the single parts'
+views and planner (clutter scene ``k`` seeds its drop, views and planner with ``k``).
 """
 
 from __future__ import annotations
@@ -124,6 +126,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
 
 def plan_all(gripper: Any, mesh: Any, P: np.ndarray, azimuths: list[float], cfg: Any
              ) -> tuple[list[dict[str, Any]], list[ExecGrasp | None], Any]:
+    seed = cfg.plan.seed
     """The part at ``P``: one and two views per azimuth planned with plan_cell, and the
     whole mesh with plan_on_table; ``(run infos, top grasps or None, posed mesh)``."""
     posed = mesh.copy()
@@ -133,7 +136,7 @@ def plan_all(gripper: Any, mesh: Any, P: np.ndarray, azimuths: list[float], cfg:
     for az in azimuths:
         for n in (1, 2):
             t0 = time.perf_counter()
-            views = render_views([posed], PickConfig(views=n, azimuth_deg=az), seed=0)
+            views = render_views([posed], PickConfig(views=n, azimuth_deg=az), seed=seed)
             try:
                 g, info = _top(plan_cell(gripper, views, cfg))
             except Exception as exc:  # a planner error is a result here
@@ -165,7 +168,8 @@ def execution_model(gripper: Any, sim_mesh: Any,
 
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
-           samples: int, completion: str = "ridge") -> dict[str, Any]:
+           samples: int, completion: str = "ridge", normal_fit: str = "quadric",
+           seed: int = 0) -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
     sim_mesh, dev_mm = sim_geometry(mesh)
@@ -180,8 +184,8 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     P = whole.part_pose(0)
     settle_mm, settle_deg = pose_change(P0, P)
     settle_wall = time.perf_counter() - t0
-    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=(0.0, 0.0, 1.0, 0.0),
-                     completion=completion)
+    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=seed), table=(0.0, 0.0, 1.0, 0.0),
+                     completion=completion, normal_fit=normal_fit)
     runs, grasps, posed = plan_all(gripper, mesh, P, azimuths, cfg)
     # one model per part: exact near every top grasp (object frame). A part at rest in the
     # coarse whole-part model need not be at rest in this one (a toy car rolls 1.7 mm on
@@ -239,20 +243,23 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], samples: int, save: Any, completion: str = "ridge"
-            ) -> list[dict[str, Any]]:
+            views: list[int], samples: int, save: Any, completion: str = "ridge",
+            normal_fit: str = "quadric", first: int = 0) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
         n = int(rng.integers(3, 6))
         chosen = [objects[int(i)] for i in rng.choice(len(objects), n, replace=False)]
         parts = [(shared / "objects" / o["file"], o["scale"]) for o in chosen]
+        if s < first:  # drawn, so that scene k is the same whichever scenes run
+            continue
         for v in views:
             t0 = time.perf_counter()
             report = pick(parts, gripper, views=v, seed=s,
                           cell_config=CellConfig(plan=PlanConfig(samples=samples, seed=s),
                                                  table=(0.0, 0.0, 1.0, 0.0),
-                                                 completion=completion))
+                                                 completion=completion,
+                                                 normal_fit=normal_fit))
             doc = pick_dict(report)
             doc["scene"] = s
             doc["views"] = v
@@ -268,7 +275,7 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
              metas: dict[str, dict[str, Any]]) -> str:
     lines = ["# The robot cell in MuJoCo", "",
              "Gripper groove-y10, grip force 10 N, friction 0.5; plan_cell with the table "
-             "given, seed 0; cameras 640 x 480, 60 deg, 0.4 m, 45 deg elevation, 0.5 mm "
+             "given; cameras 640 x 480, 60 deg, 0.4 m, 45 deg elevation, 0.5 mm "
              "noise (two views: the second at the opposite azimuth). The top grasp is "
              "executed in MuJoCo against the true mesh: pre-grasp, straight approach, close, "
              "lift 10 cm.", ""]
@@ -276,7 +283,9 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
         lines += [f"Run ({section}): {meta['machine']}; load at start {meta['load_start']}, "
                   f"at end {meta['load_end']}. Command: `{meta['command']}`; wall time "
                   f"{meta['total_s']:.0f} s; {meta['samples']} samples; azimuths "
-                  f"{', '.join(f'{a:g}' for a in meta['azimuths'])}.", ""]
+                  f"{', '.join(f'{a:g}' for a in meta['azimuths'])}; normals "
+                  f"{meta.get('normal_fit', 'plane')}; seed {meta.get('seed', 0)} (clutter: "
+                  "scene k seeds drop, noise and planner with k).", ""]
     for r in rows:
         if r.get("error"):
             lines += [f"- {r['object']}: not measured ({r['error']})"]
@@ -353,9 +362,13 @@ def main() -> None:
     ap.add_argument("--objects", help="comma-separated names (default: all)")
     ap.add_argument("--azimuths", default="0,90")
     ap.add_argument("--samples", type=int, default=60)
-    ap.add_argument("--scenes", type=int, default=3)
+    ap.add_argument("--scenes", type=int, default=3, help="clutter scenes 0 .. N-1")
+    ap.add_argument("--first-scene", type=int, default=0, help="skip the scenes before it")
     ap.add_argument("--clutter-views", default="1,2")
     ap.add_argument("--completion", default="ridge", choices=["ridge", "mirror", "both"])
+    ap.add_argument("--normal-fit", default="quadric", choices=["quadric", "plane"])
+    ap.add_argument("--seed", type=int, default=0,
+                    help="single parts: the views' noise and the planner's seed")
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")
@@ -370,6 +383,7 @@ def main() -> None:
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
                             "azimuths": azimuths, "completion": args.completion,
+                            "normal_fit": args.normal_fit, "seed": args.seed,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
@@ -392,7 +406,8 @@ def main() -> None:
     if not args.skip_single:
         for obj in objects:
             try:
-                row = single(gripper, obj, shared, azimuths, args.samples, args.completion)
+                row = single(gripper, obj, shared, azimuths, args.samples, args.completion,
+                             args.normal_fit, args.seed)
             except Exception as exc:  # one object must not stop the benchmark
                 row = {"object": obj["name"], "error": f"{type(exc).__name__}: {exc}",
                        "runs": []}
@@ -402,7 +417,8 @@ def main() -> None:
     if not args.skip_clutter:
         clutter(gripper, objects, shared, args.scenes,
                 [int(v) for v in args.clutter_views.split(",")], args.samples,
-                lambda scenes: save("clutter", scenes), args.completion)
+                lambda scenes: save("clutter", scenes), args.completion, args.normal_fit,
+                args.first_scene)
 
 
 if __name__ == "__main__":

@@ -215,6 +215,26 @@ def test_sphere_normals_are_true_and_face_the_camera() -> None:
     assert abs(np.mean(radial)) < 1.5e-5
 
 
+def test_quadric_normals_stay_true_out_to_the_silhouette() -> None:
+    # near a silhouette a point's neighbours lie on one side of it: their PCA plane tilts
+    # toward them (measured p90 2.8 degrees on this sphere), the quadric's normal at the
+    # point does not (0.08)
+    view = _sphere_view()
+
+    def rim_error(fit: str) -> float:
+        prep = preprocess_views(view, normal_fit=fit)  # type: ignore[arg-type]
+        truth = prep.points / np.linalg.norm(prep.points, axis=1, keepdims=True)
+        ray = view.viewpoint - prep.points
+        ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+        rim = np.einsum("ij,ij->i", truth, ray) < 0.3
+        assert rim.sum() > 200
+        cos = np.clip(np.einsum("ij,ij->i", truth[rim], prep.normals[rim]), -1, 1)
+        return float(np.percentile(np.degrees(np.arccos(cos)), 90))
+
+    assert rim_error("quadric") < 0.5
+    assert rim_error("plane") > 1.5
+
+
 def test_smoothing_reduces_noise_on_a_sphere() -> None:
     view = _sphere_view(noise=0.0005)
     rough = preprocess_views(view, smooth=False)

@@ -62,7 +62,7 @@ def _cholesky_solve6(H, g, L, y, inv):  # type: ignore[no-untyped-def]
     """First component of the solution of ``H x = g`` (6 x 6, symmetric positive
     semi-definite; :func:`isfgrasp._fitting_kernels.solve_spd` without allocations: a
     Cholesky with a tiny relative damping, rank-deficient directions get a zero
-    component; buffers ``L``, ``y``, ``inv``)."""
+    component; buffers ``L``, ``y``, ``inv``; the whole solution is left in ``y``)."""
     n = 6
     tr = 0.0
     for i in range(n):
@@ -107,10 +107,15 @@ def local_surfaces(p, idx, dist, ok, cut_factor, quadric):  # type: ignore[no-un
     fewer than 10 neighbours, or an ill-posed fit, the PCA plane through their centroid
     instead) and ``a`` is the point's height above that surface. Returns the unit normals
     (m, 3), the heights ``a`` (m,) (the smoothed point is ``p + a n``; zeros without
-    ``quadric``) and the number of neighbours used (m,).
+    ``quadric``), the number of neighbours used (m,) and the quadric's unit normals at
+    the smoothed point, ``n - b t1 - c t2`` normalised (m, 3; the PCA normal where no
+    quadric was fitted): at a neighbourhood that lies to one side of its point (a
+    silhouette, a rim) the plane of the neighbours tilts toward them, and the quadric's
+    normal follows the surface's curvature out to the point.
     """
     m, k = idx.shape
     normal = np.empty((m, 3))
+    qnormal = np.empty((m, 3))
     height = np.zeros(m)
     count = np.zeros(m, dtype=np.int64)
     q = max(1, k // 4)
@@ -139,6 +144,7 @@ def local_surfaces(p, idx, dist, ok, cut_factor, quadric):  # type: ignore[no-un
         count[i] = c
         if c == 0:
             normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 1.0
+            qnormal[i, 0], qnormal[i, 1], qnormal[i, 2] = 0.0, 0.0, 1.0
             continue
         mx, my, mz = sx / c, sy / c, sz / c
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
@@ -152,6 +158,7 @@ def local_surfaces(p, idx, dist, ok, cut_factor, quadric):  # type: ignore[no-un
             a22 += dz * dz
         nx, ny, nz = smallest_eigenvector(a00, a01, a02, a11, a12, a22)
         normal[i, 0], normal[i, 1], normal[i, 2] = nx, ny, nz
+        qnormal[i, 0], qnormal[i, 1], qnormal[i, 2] = nx, ny, nz
         if not quadric:
             continue
         plane = mx * nx + my * ny + mz * nz
@@ -210,7 +217,14 @@ def local_surfaces(p, idx, dist, ok, cut_factor, quadric):  # type: ignore[no-un
         a0 = _cholesky_solve6(H, g, L, y, inv)
         if np.isfinite(a0) and abs(a0) <= 2.0 * abs(plane) + cut:
             height[i] = a0
-    return normal, height, count
+            du, dv = y[1] * scale, y[2] * scale  # the surface's slope at the point
+            qx = nx - du * tx - dv * bx
+            qy = ny - du * ty - dv * by
+            qz = nz - du * tz - dv * bz
+            qn = np.sqrt(qx * qx + qy * qy + qz * qz)
+            if np.isfinite(qn) and qn > 0.0:
+                qnormal[i, 0], qnormal[i, 1], qnormal[i, 2] = qx / qn, qy / qn, qz / qn
+    return normal, height, count, qnormal
 
 
 @numba.njit(cache=True)

@@ -181,7 +181,8 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
         return np.asarray(height(plane, thinned) > cfg.table_band - 0.001)
 
     c_views = time.process_time()
-    prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop, select=above_table)
+    prep = preprocess_views(list(views), spacing=pc.spacing, crop=cfg.crop, select=above_table,
+                            normal_fit=cfg.normal_fit)  # type: ignore[arg-type]
     c_views = time.process_time() - c_views
     pts, nrm = prep.points, prep.normals
     table = found[0]

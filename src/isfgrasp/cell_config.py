@@ -64,6 +64,9 @@ class CellConfig:
         :func:`isfgrasp.tabletop.mirror_completion`), ``"ridge"`` (each cross-section about
         its own ridge, :func:`isfgrasp.tabletop.ridge_completion`; the default) or
         ``"both"`` (their union, thinned to the spacing).
+    normal_fit : str
+        The clouds' normals: ``"quadric"`` (of each point's local quadric; the default) or
+        ``"plane"`` (of its neighbours' PCA plane), see :mod:`isfgrasp.views`.
     seed_share : float
         With a table and two fingers, the share of samples that start from an antipodal
         seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across a local
@@ -94,6 +97,7 @@ class CellConfig:
     start_drop: float = 0.005
     complete: bool = True
     completion: str = "ridge"
+    normal_fit: str = "quadric"
     seed_share: float = 0.75
 
     def validate(self) -> None:
@@ -111,6 +115,7 @@ class CellConfig:
             ("min_segment_points", self.min_segment_points >= 1),
             ("seed_share", 0 <= self.seed_share <= 1),
             ("completion", self.completion in ("mirror", "ridge", "both")),
+            ("normal_fit", self.normal_fit in ("quadric", "plane")),
         ]
         for name, ok in checks:
             if not ok:

@@ -17,9 +17,13 @@ argument or the PCD ``VIEWPOINT`` header) or in the camera frame (with the camer
    thin walls of parts, which a cloud dominated by the table would otherwise flag);
 3. the PCA plane of each point's ``k_normals`` nearest inlier neighbours (neighbours beyond
    twice the distance of the ``k/4``-th are left out, so a neighbourhood at a depth jump
-   keeps to its own side) gives the normal; with ``smooth`` the point is projected onto
-   that plane (a first-order moving least squares), which removes most depth noise on
-   smooth surfaces;
+   keeps to its own side) gives a frame in which a quadric is fitted to them (second-order
+   moving least squares); with ``smooth`` the point is moved onto the quadric, which
+   removes most depth noise on smooth surfaces. The normal is the quadric's at the point
+   (``normal_fit="quadric"``) or the PCA plane's (``"plane"``): near a silhouette or a rim
+   a point's neighbours lie to one side of it and their plane tilts toward them (on the
+   shared parts seen from one camera, points seen at more than 60 degrees from their
+   surface normal: median error 13.0 degrees with the plane, 7.6 with the quadric);
 4. each normal is flipped to face the viewpoint of the view the point came from (a camera
    sees only surfaces that face it), which is exact where the normal is right and needs no
    propagation over the cloud.
@@ -311,6 +315,7 @@ def preprocess_views(
     smooth: bool = True,
     k_normals: int = 20,
     select: Callable[[Array], NDArray[np.bool_]] | None = None,
+    normal_fit: Literal["plane", "quadric"] = "quadric",
 ) -> CloudPrep:
     """Fuse, thin, clean, smooth and orient views (see the module docstring).
 
@@ -326,9 +331,11 @@ def preprocess_views(
     outlier_std : float
         Threshold in standard deviations of the mean neighbour distance.
     smooth : bool
-        Project points onto their local PCA plane.
+        Move points onto their local quadric.
     k_normals : int
-        Neighbours of the PCA planes.
+        Neighbours of the PCA planes and quadrics.
+    normal_fit : "quadric" or "plane"
+        Whose normal each point gets (see the module docstring).
     select : callable, optional
         Given the thinned points ``(n, 3)``, a mask of those to keep; the rest are dropped
         before the outlier test and the smoothing (the robot cell drops the support
@@ -350,6 +357,9 @@ def preprocess_views(
         raise InputError(f"outlier_k={outlier_k}, k_normals={k_normals}, "
                          f"outlier_std={outlier_std} are not valid.", field="outlier_k",
                          fix="use outlier_k >= 0 (0: off), k_normals >= 3, outlier_std > 0.")
+    if normal_fit not in ("quadric", "plane"):
+        raise InputError(f"normal_fit {normal_fit!r} is neither 'quadric' nor 'plane'.",
+                         field="normal_fit", fix="use normal_fit='quadric' (default) or 'plane'.")
     points = np.concatenate([v.points for v in vlist])
     view_index = np.repeat(np.arange(len(vlist), dtype=np.int64),
                            [len(v.points) for v in vlist])
@@ -393,8 +403,10 @@ def preprocess_views(
         mean_d, count = mean_capped(dist, ko, 4 * radius, radius)
         ok = (mean_d <= mean_d.mean() + outlier_std * mean_d.std()) | (count >= max(3, ko // 4))
     kn = min(int(k_normals) + 1, k)
-    normals, height, count = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
-                                            _CUT_FACTOR, bool(smooth))
+    normals, height, count, qnormals = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
+                                                      _CUT_FACTOR, bool(smooth))
+    if normal_fit == "quadric":
+        normals = qnormals
     sel = np.flatnonzero(ok & (count >= 3))  # no plane through fewer than 3 points
     points, normals, view_index = points[sel], normals[sel], view_index[sel]
     if smooth:
