@@ -21,6 +21,7 @@ __all__ = ["settle_rounds"]
 
 NO_POINT_GAP = 0.002  # a finger with no object point in its grid moves as if this far
 REGATHER = 0.005  # gather the points near the hand again after the palm moved this far
+SLACK = 0.003  # a finger's own points: those within this of its grid box (link frame)
 
 
 @numba.njit(cache=True)
@@ -40,6 +41,64 @@ def _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, 
         r[i] = radii[i] + margin
     keep = _in_spheres(cloud, c, r)
     return np.ascontiguousarray(cloud[keep])
+
+
+@numba.njit(cache=True)
+def _box_points(M, pts, o, h, shape, slack, out):  # type: ignore[no-untyped-def]
+    """Copy into ``out`` the points of ``pts`` (in order) whose link-frame coordinates at
+    link pose ``M`` lie within ``slack`` of the grid box (corner ``o``, pitch ``h``,
+    ``shape`` nodes), and return their count."""
+    lo0 = o[0] - slack
+    lo1 = o[1] - slack
+    lo2 = o[2] - slack
+    hi0 = o[0] + h * (shape[0] - 1) + slack
+    hi1 = o[1] + h * (shape[1] - 1) + slack
+    hi2 = o[2] + h * (shape[2] - 1) + slack
+    n = 0
+    for s in range(pts.shape[0]):
+        dx = pts[s, 0] - M[0, 3]
+        dy = pts[s, 1] - M[1, 3]
+        dz = pts[s, 2] - M[2, 3]
+        a = M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz
+        if a < lo0 or a > hi0:
+            continue
+        b = M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz
+        if b < lo1 or b > hi1:
+            continue
+        c = M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz
+        if c < lo2 or c > hi2:
+            continue
+        out[n, 0] = pts[s, 0]
+        out[n, 1] = pts[s, 1]
+        out[n, 2] = pts[s, 2]
+        n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def _box_drift(M, M0, o, h, shape):  # type: ignore[no-untyped-def]
+    """Bound on how far any point of the grid box (corner ``o``, pitch ``h``, ``shape``
+    nodes, link frame) moved between link poses ``M0`` and ``M``: the centre's shift
+    plus the rotation change (Frobenius norm) times the box's half diagonal."""
+    r2 = 0.0
+    for a in range(3):
+        for c in range(3):
+            d = M[a, c] - M0[a, c]
+            r2 += d * d
+    half = 0.0
+    mid = np.empty(3)
+    for a in range(3):
+        e = 0.5 * h * (shape[a] - 1)
+        half += e * e
+        mid[a] = o[a] + e
+    shift = 0.0
+    for a in range(3):
+        d = 0.0
+        for c in range(3):
+            d += (M[a, c] - M0[a, c]) * mid[c]
+        d += M[a, 3] - M0[a, 3]
+        shift += d * d
+    return np.sqrt(shift) + np.sqrt(r2) * np.sqrt(half)
 
 
 @numba.njit(cache=True)
@@ -63,6 +122,13 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
     near = _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, radii,
                    0.01, cloud)
     near_at = T[:3, 3].copy()
+    # Per finger, the points of ``near`` within SLACK of its grid box at the pose ``own_at``
+    # they were taken at, in the order of ``near``: while no point of the box has moved
+    # SLACK since, they hold every point of ``near`` inside the grid, so the least grid
+    # value over them is the one over ``near``, attained first by the same point.
+    own = np.empty((nf, near.shape[0], 3))
+    own_n = np.full(nf, -1, dtype=np.int64)
+    own_at = np.empty((nf, 4, 4))
     best_worst = np.inf
     A = np.empty((nf, k + nb))
     b = np.empty(nf)
@@ -73,12 +139,20 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
             near = _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres,
                            radii, 0.01, cloud)
             near_at = T[:3, 3].copy()
+            own = np.empty((nf, near.shape[0], 3))
+            own_n[:] = -1
         for fi in range(nf):
             s = slots[fi]
             L = finger_link[fi]
             M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
             R = np.ascontiguousarray(M[:3, :3])
-            val, arg = least_grid_value(M, near, sdf, sdf_start[s], sdf_origin[s],
+            if own_n[fi] < 0 or _box_drift(M, own_at[fi], sdf_origin[s], sdf_pitch[s],
+                                           sdf_shape[s]) > 0.5 * SLACK:
+                own_n[fi] = _box_points(M, near, sdf_origin[s], sdf_pitch[s], sdf_shape[s],
+                                        SLACK, own[fi])
+                own_at[fi] = M
+            pts = own[fi, :own_n[fi]]
+            val, arg = least_grid_value(M, pts, sdf, sdf_start[s], sdf_origin[s],
                                          sdf_pitch[s], sdf_shape[s, 0], sdf_shape[s, 1],
                                          sdf_shape[s, 2])
             if arg < 0:
@@ -87,7 +161,7 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
                 witness = centroids[fi].copy()
             else:
                 gap = val
-                y = near[arg]
+                y = pts[arg]
                 witness = R.T @ (y - M[:3, 3])
                 a_world = R @ sdf_gradient(sdf, sdf_start[s], sdf_origin[s], sdf_pitch[s],
                                            sdf_shape[s], witness)

@@ -270,17 +270,34 @@ def points_in_links(  # type: ignore[no-untyped-def]
 def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-untyped-def]
     """Least trilinear value of the link grid at ``sdf[base:]`` (corner ``o``, pitch ``h``,
     ``nx, ny, nz`` nodes) over ``pts`` (object frame) at link pose ``M``, and the point
-    attaining it (``inf``, -1 when none lies inside the grid)."""
+    attaining it (``inf``, -1 when none lies inside the grid).
+
+    Each link-frame coordinate is tested against the grid's extent (grown by a hair
+    against rounding) as soon as it is known, so most points outside are skipped before
+    the other coordinates and the divisions; the exact test on the grid coordinates
+    decides for the rest."""
     best = np.inf
     arg = -1
+    ex = h * (nx - 1) * (1.0 + 1e-9) + 1e-12
+    ey = h * (ny - 1) * (1.0 + 1e-9) + 1e-12
+    ez = h * (nz - 1) * (1.0 + 1e-9) + 1e-12
     for s in range(pts.shape[0]):
         dx = pts[s, 0] - M[0, 3]
         dy = pts[s, 1] - M[1, 3]
         dz = pts[s, 2] - M[2, 3]
         # link frame: R^T (p - t)
-        u = (M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz - o[0]) / h
-        v = (M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz - o[1]) / h
-        w = (M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz - o[2]) / h
+        a = M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz - o[0]
+        if a < -1e-12 or a > ex:
+            continue
+        b = M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz - o[1]
+        if b < -1e-12 or b > ey:
+            continue
+        c = M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz - o[2]
+        if c < -1e-12 or c > ez:
+            continue
+        u = a / h
+        v = b / h
+        w = c / h
         if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
             continue
         val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
