@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from ._kinematics import chain_jacobian, chain_pose
-from .collision import _in_spheres, least_grid_value, sdf_gradient
+from .collision import least_grid_value, sdf_gradient
 
 __all__ = ["settle_rounds"]
 
@@ -26,9 +26,10 @@ SLACK = 0.003  # a finger's own points: those within this of its grid box (link 
 
 @numba.njit(cache=True)
 def _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, radii,
-            margin, cloud):  # type: ignore[no-untyped-def]
-    """The cloud points within ``radii + margin`` of each posed link's bounding-box
-    centre (``centres``, link frames)."""
+            margin):  # type: ignore[no-untyped-def]
+    """The spheres around the hand whose cloud points the fingers consider: radius
+    ``radii + margin`` about each posed link's bounding-box centre (``centres``, link
+    frames)."""
     n = links.shape[0]
     c = np.empty((n, 3))
     r = np.empty(n)
@@ -39,15 +40,15 @@ def _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, 
             c[i, a] = (M[a, 0] * centres[i, 0] + M[a, 1] * centres[i, 1]
                        + M[a, 2] * centres[i, 2] + M[a, 3])
         r[i] = radii[i] + margin
-    keep = _in_spheres(cloud, c, r)
-    return np.ascontiguousarray(cloud[keep])
+    return c, r
 
 
 @numba.njit(cache=True)
-def _box_points(M, pts, o, h, shape, slack, out):  # type: ignore[no-untyped-def]
+def _box_points(M, pts, o, h, shape, slack, c, r, out):  # type: ignore[no-untyped-def]
     """Copy into ``out`` the points of ``pts`` (in order) whose link-frame coordinates at
     link pose ``M`` lie within ``slack`` of the grid box (corner ``o``, pitch ``h``,
-    ``shape`` nodes), and return their count."""
+    ``shape`` nodes) and that lie in one of the spheres ``c``, ``r`` (:func:`_gather`);
+    return their count."""
     lo0 = o[0] - slack
     lo1 = o[1] - slack
     lo2 = o[2] - slack
@@ -65,8 +66,18 @@ def _box_points(M, pts, o, h, shape, slack, out):  # type: ignore[no-untyped-def
         b = M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz
         if b < lo1 or b > hi1:
             continue
-        c = M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz
-        if c < lo2 or c > hi2:
+        e = M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz
+        if e < lo2 or e > hi2:
+            continue
+        inside = False
+        for i in range(c.shape[0]):
+            ex = pts[s, 0] - c[i, 0]
+            ey = pts[s, 1] - c[i, 1]
+            ez = pts[s, 2] - c[i, 2]
+            if ex * ex + ey * ey + ez * ez <= r[i] * r[i]:
+                inside = True
+                break
+        if not inside:
             continue
         out[n, 0] = pts[s, 0]
         out[n, 1] = pts[s, 1]
@@ -119,14 +130,16 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
     k = q.shape[0]
     nf = slots.shape[0]
     nb = basis.shape[1]
+    # The fingers consider the cloud points in the spheres about the links (``near``,
+    # gathered again when the palm has moved REGATHER). Per finger, ``own`` holds those
+    # within SLACK of its grid box at the pose ``own_at`` they were taken at, in cloud
+    # order: while no point of the box has moved SLACK since, they include every
+    # considered point inside the grid, so the least grid value over them is the one over
+    # all, attained first by the same point.
     near = _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, radii,
-                   0.01, cloud)
+                   0.01)
     near_at = T[:3, 3].copy()
-    # Per finger, the points of ``near`` within SLACK of its grid box at the pose ``own_at``
-    # they were taken at, in the order of ``near``: while no point of the box has moved
-    # SLACK since, they hold every point of ``near`` inside the grid, so the least grid
-    # value over them is the one over ``near``, attained first by the same point.
-    own = np.empty((nf, near.shape[0], 3))
+    own = np.empty((nf, cloud.shape[0], 3))
     own_n = np.full(nf, -1, dtype=np.int64)
     own_at = np.empty((nf, 4, 4))
     best_worst = np.inf
@@ -137,9 +150,8 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
         moved = np.sqrt(((T[:3, 3] - near_at) ** 2).sum())
         if moved > REGATHER:
             near = _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres,
-                           radii, 0.01, cloud)
+                           radii, 0.01)
             near_at = T[:3, 3].copy()
-            own = np.empty((nf, near.shape[0], 3))
             own_n[:] = -1
         for fi in range(nf):
             s = slots[fi]
@@ -148,8 +160,8 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
             R = np.ascontiguousarray(M[:3, :3])
             if own_n[fi] < 0 or _box_drift(M, own_at[fi], sdf_origin[s], sdf_pitch[s],
                                            sdf_shape[s]) > 0.5 * SLACK:
-                own_n[fi] = _box_points(M, near, sdf_origin[s], sdf_pitch[s], sdf_shape[s],
-                                        SLACK, own[fi])
+                own_n[fi] = _box_points(M, cloud, sdf_origin[s], sdf_pitch[s], sdf_shape[s],
+                                        SLACK, near[0], near[1], own[fi])
                 own_at[fi] = M
             pts = own[fi, :own_n[fi]]
             val, arg = least_grid_value(M, pts, sdf, sdf_start[s], sdf_origin[s],

@@ -331,20 +331,6 @@ def sdf_gradient(sdf, base, origin, h, shape, p):  # type: ignore[no-untyped-def
     return g
 
 
-@numba.njit(cache=True)
-def _in_spheres(pts, centres, radii):  # type: ignore[no-untyped-def]
-    out = np.zeros(pts.shape[0], dtype=np.bool_)
-    for s in range(pts.shape[0]):
-        for c in range(centres.shape[0]):
-            dx = pts[s, 0] - centres[c, 0]
-            dy = pts[s, 1] - centres[c, 1]
-            dz = pts[s, 2] - centres[c, 2]
-            if dx * dx + dy * dy + dz * dz <= radii[c] * radii[c]:
-                out[s] = True
-                break
-    return out
-
-
 @dataclass(frozen=True)
 class CollisionReport:
     """Result of a collision check.
@@ -460,8 +446,9 @@ class Collider:
                         pts, mask, out, arg)
         return out, arg
 
-    def fcl_links(self, gripper2object: Array, q: Array) -> list[str]:
-        """Names of the links whose mesh intersects the object mesh (exact, meshes only)."""
+    def fcl_links(self, gripper2object: Array, q: Array, *, first: bool = False) -> list[str]:
+        """Names of the links whose mesh intersects the object mesh (exact, meshes only);
+        with ``first``, only the first such link (order of ``geometry.names``)."""
         if self._object is None:
             return []
         poses = self.gripper.table.link_poses(q)
@@ -475,6 +462,8 @@ class Collider:
             res = fcl.CollisionResult()
             if fcl.collide(obj, self._object, req, res):
                 hits.append(name)
+                if first:
+                    break
         return hits
 
     def _inside_mesh(self, gripper2object: Array, q: Array, link: int,
@@ -496,7 +485,7 @@ class Collider:
         if self._object is not None:
             if depth > self.tolerance:  # object points inside a link: no need to ask fcl
                 return CollisionReport(True, depth, geo.names[i_worst])
-            hits = self.fcl_links(gripper2object, q)
+            hits = self.fcl_links(gripper2object, q, first=True)
             if hits:
                 return CollisionReport(True, depth, hits[0])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at
