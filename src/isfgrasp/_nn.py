@@ -39,6 +39,7 @@ class CandidateGrid:
     index: NDArray[np.int64]  # candidate sample indices, per cell by distance to its centre
     band: float  # distance from the surface within which queries are exact
     centre_dist: Array  # distance of each candidate to its cell's centre
+    exact: NDArray[np.bool_]  # per cell: its list holds the nearest sample of any point in it
 
     def query(self, points: Array, samples: Array) -> tuple[NDArray[np.int64], Array]:
         """Nearest sample index and distance for ``points`` (n, 3)."""
@@ -119,7 +120,9 @@ def build_candidate_grid(
                                               - np.repeat(np.cumsum(lens) - lens, lens))
         index[pos] = flat[order]
         cdist[pos] = dist[order]
-    return CandidateGrid(lo, float(cell), shape, start, index, float(band), cdist)
+    exact = np.zeros(len(centres), dtype=np.bool_)
+    exact[near] = True
+    return CandidateGrid(lo, float(cell), shape, start, index, float(band), cdist, exact)
 
 
 @numba.njit(cache=True, inline="always")

@@ -47,7 +47,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance"]
+__all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance",
+           "most_clear_block"]
 
 Array = NDArray[np.float64]
 
@@ -60,6 +61,9 @@ class LinkGeometry:
     link index they belong to; ``sdf`` holds, flattened, one signed-distance grid per
     link (negative inside), grid ``i`` at ``sdf[sdf_start[i]:]`` with corner
     ``sdf_origin[i]``, node pitch ``sdf_pitch[i]`` and ``sdf_shape[i]`` nodes.
+    ``sample_block`` puts every sample in a block of its link (a ``BLOCK``-sized cube of
+    the link frame) with centre ``block_centre`` and radius ``block_radius`` enclosing
+    its samples, so that whole blocks far from the object can be skipped.
     """
 
     links: NDArray[np.int64]  # link indices (into the kinematic table) with geometry
@@ -73,6 +77,25 @@ class LinkGeometry:
     sdf_origin: Array
     sdf_pitch: Array
     sdf_shape: NDArray[np.int64]
+    sample_block: NDArray[np.int64]
+    block_centre: Array
+    block_radius: Array
+
+
+BLOCK = 0.0015  # edge of the link-frame cubes grouping link samples, metres
+
+
+def _blocks(samples: Array, owner: NDArray[np.int64]) -> tuple[NDArray[np.int64], Array, Array]:
+    """``(block of each sample, block centres, block radii)``: samples grouped by link
+    and ``BLOCK`` cube; a block's radius (grown by a hair) encloses its samples."""
+    cube = np.floor(samples / BLOCK).astype(np.int64)
+    keys = np.column_stack([owner, cube])
+    _, first, block = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    block = block.reshape(-1).astype(np.int64)
+    centre = (cube[first] + 0.5) * BLOCK
+    radius = np.zeros(len(first))
+    np.maximum.at(radius, block, np.linalg.norm(samples - centre[block], axis=1))
+    return block, np.ascontiguousarray(centre), radius * (1.0 + 1e-9) + 1e-9
 
 
 def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
@@ -173,11 +196,13 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
         origin.append(d["origin"])
         pitch.append(float(d["pitch"]))
         shape.append(d["shape"])
+    all_samples = np.ascontiguousarray(np.concatenate(samples))
+    sample_link = np.concatenate(owner)
     geo = LinkGeometry(
-        links, names, tuple(bvh), np.ascontiguousarray(np.concatenate(samples)),
-        np.ascontiguousarray(np.concatenate(normals)), np.concatenate(owner),
+        links, names, tuple(bvh), all_samples,
+        np.ascontiguousarray(np.concatenate(normals)), sample_link,
         np.concatenate(sdf), np.array(start, dtype=np.int64), np.array(origin),
-        np.array(pitch), np.array(shape, dtype=np.int64),
+        np.array(pitch), np.array(shape, dtype=np.int64), *_blocks(all_samples, sample_link),
     )
     _GEOMETRY_CACHE[gripper] = geo
     return geo
@@ -207,16 +232,51 @@ def _signed_distance(  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def link_samples_sd(  # type: ignore[no-untyped-def]
     T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin,
-    g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, out_sd, out_d, out_nn
+    g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, block, b_centre, b_radius,
+    g_exact, g_band, within, out_sd, out_d, out_nn
 ):
     """Signed distance to the object of every link sample at pose ``T``, joints ``q``,
-    with the distance to the nearest object sample and its index."""
+    with the distance to the nearest object sample and its index.
+
+    With a finite ``within``, the samples of a block (``block``, ``b_centre``,
+    ``b_radius``) that lies wholly farther than ``within`` from every object sample get
+    ``inf``, ``inf``, -1 instead. A lower bound of the block centre's distance to the
+    samples, less the block radius, bounds its samples' from below: in a cell whose list
+    is exact (``g_exact``) the nearest-sample distance; in any other cell of the grid
+    ``g_band`` + 0.1 cell (no sample lies within ``g_band`` + 1 cell of its centre, at
+    most 0.87 cell away)."""
     W = np.empty((links.shape[0], 4, 4))
     for i in range(links.shape[0]):
         L = links[i]
         W[i] = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+    skip = np.zeros(b_radius.shape[0], dtype=np.int8)  # 0 not yet known, 1 skip, 2 compute
     for s in range(samples.shape[0]):
         M = W[owner[s]]
+        if within < np.inf:
+            bk = block[s]
+            if skip[bk] == 0:
+                skip[bk] = 2
+                c = b_centre[bk]
+                cx = M[0, 0] * c[0] + M[0, 1] * c[1] + M[0, 2] * c[2] + M[0, 3]
+                cy = M[1, 0] * c[0] + M[1, 1] * c[1] + M[1, 2] * c[2] + M[1, 3]
+                cz = M[2, 0] * c[0] + M[2, 1] * c[1] + M[2, 2] * c[2] + M[2, 3]
+                i = int(np.floor((cx - g_origin[0]) / g_cell))
+                j = int(np.floor((cy - g_origin[1]) / g_cell))
+                k = int(np.floor((cz - g_origin[2]) / g_cell))
+                if 0 <= i < g_shape[0] and 0 <= j < g_shape[1] and 0 <= k < g_shape[2]:
+                    if g_exact[(i * g_shape[1] + j) * g_shape[2] + k]:
+                        _, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index,
+                                            g_cdist, obj_p, cx, cy, cz)
+                        low = np.sqrt(d2)
+                    else:  # no sample within band + cell of the cell's centre
+                        low = g_band + 0.1 * g_cell
+                    if low - b_radius[bk] - 1e-9 > within:
+                        skip[bk] = 1
+            if skip[bk] == 1:
+                out_sd[s] = np.inf
+                out_d[s] = np.inf
+                out_nn[s] = -1
+                continue
         x = M[0, 0] * samples[s, 0] + M[0, 1] * samples[s, 1] + M[0, 2] * samples[s, 2] + M[0, 3]
         y = M[1, 0] * samples[s, 0] + M[1, 1] * samples[s, 1] + M[1, 2] * samples[s, 2] + M[1, 3]
         z = M[2, 0] * samples[s, 0] + M[2, 1] * samples[s, 1] + M[2, 2] * samples[s, 2] + M[2, 3]
@@ -356,6 +416,39 @@ def object_signed_distance(index: ObjectIndex, points: Array) -> Array:
     return out
 
 
+def most_clear_block(index: ObjectIndex, points: Array, blocks: int) -> int:
+    """Split ``points`` (n, 3) into ``blocks`` equal consecutive blocks; the first block
+    whose least signed distance to the object samples is largest (``argmax`` of the
+    blocks' minima of :func:`object_signed_distance`)."""
+    g = index.grid
+    p = np.ascontiguousarray(points, np.float64)
+    return int(_most_clear_block(g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
+                                 index.points, index.normals, index.surfel_radius, p,
+                                 len(p) // blocks))
+
+
+@numba.njit(cache=True)
+def _most_clear_block(  # type: ignore[no-untyped-def]
+    g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, p, size
+):
+    """A block stops as soon as its running minimum is no larger than the best block's
+    minimum so far: it can no longer be the first largest."""
+    best = -np.inf
+    arg = 0
+    for blk in range(p.shape[0] // size):
+        low = np.inf
+        for s in range(blk * size, (blk + 1) * size):
+            sd = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, g_cdist,
+                                  obj_p, obj_n, rho, p[s, 0], p[s, 1], p[s, 2])[0]
+            low = min(low, sd)
+            if blk > 0 and low <= best:
+                break
+        if blk == 0 or low > best:
+            best = low
+            arg = blk
+    return arg
+
+
 @numba.njit(cache=True)
 def _sd_many(  # type: ignore[no-untyped-def]
     g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, p, out
@@ -407,15 +500,20 @@ class Collider:
 
     def link_sample_distances(self, gripper2object: Array, q: Array, *, guard: bool = False,
                               rows: NDArray[np.int64] | None = None,
+                              within: float = np.inf,
                               ) -> tuple[Array, Array, NDArray[np.int64]]:
         """Per link sample (or per guard sample, a spread subset of 256 per link, or the
         samples ``rows``): signed distance to the object, distance to the nearest object
-        sample (the signed value is trusted below ``NEAR``), and that sample's index."""
+        sample (the signed value is trusted below ``NEAR``), and that sample's index.
+        Samples shown to lie farther than ``within`` from every object sample may come
+        back as ``inf, inf, -1`` (their signed distance exceeds ``within`` less the
+        surfel radius in size)."""
         geo = self.geometry
         if rows is None and guard:
             rows = self.guard_rows
         samples = geo.samples if rows is None else geo.samples[rows]
         owner = geo.sample_link if rows is None else geo.sample_link[rows]
+        block = geo.sample_block if rows is None else geo.sample_block[rows]
         sd = np.empty(len(samples))
         d = np.empty(len(samples))
         nn = np.empty(len(samples), dtype=np.int64)
@@ -424,8 +522,9 @@ class Collider:
                         np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
                         np.ascontiguousarray(samples), np.ascontiguousarray(owner),
                         g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
-                        self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
-                        nn)
+                        self.index.points, self.index.normals, self.index.surfel_radius,
+                        np.ascontiguousarray(block), geo.block_centre, geo.block_radius,
+                        g.exact, g.band, float(within), sd, d, nn)
         return sd, d, nn
 
     def object_in_links(self, gripper2object: Array, q: Array, *, points: Array | None = None,

@@ -230,11 +230,14 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
         inward_motion += inward @ Jc
         drive += np.linalg.norm(Jc, axis=0)
     sign = np.where(inward_motion >= 0, 1.0, -1.0)
+    within = min(NEAR, distance + index.surfel_radius)
     pts, nrm, vel = [], [], []
     for f, Jc in zip(g.fingers, centroid_jac, strict=True):
         slot = int(np.flatnonzero(geo.links == f.link_index)[0])
         rows = np.flatnonzero(geo.sample_link == slot)
-        sd, d, nn = collider.link_sample_distances(T, q, rows=rows)
+        # samples farther than ``within`` from the object fail the test below (their
+        # signed distance exceeds it less the surfel radius), so they may be skipped
+        sd, d, nn = collider.link_sample_distances(T, q, rows=rows, within=within)
         near = np.flatnonzero((np.abs(sd) <= distance) & (d < NEAR))
         n = index.normals[nn[near]]
         local = geo.samples[rows[near]]

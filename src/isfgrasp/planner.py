@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._progress import Ticker, announce_compile
-from .collision import Collider, object_signed_distance
+from .collision import Collider, most_clear_block
 from .errors import InputError, ObjectFormatError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
 from .frames import random_rotations
@@ -475,8 +475,7 @@ class Planner:
         if not len(palm):
             return poses[0]
         world = np.concatenate([palm @ T[:3, :3].T + T[:3, 3] for T in poses])
-        sd = object_signed_distance(scene.index, world).reshape(len(poses), -1)
-        return poses[int(np.argmax(sd.min(axis=1)))]
+        return poses[most_clear_block(scene.index, world, len(poses))]
 
     def _palm_points(self, scene: Scene, q0: Array) -> Array:
         """The collider's guard samples of the links that carry no contact patch, in the
