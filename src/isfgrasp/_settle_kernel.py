@@ -121,7 +121,8 @@ def _lstsq(A, b):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start,
-                  sdf_origin, sdf_pitch, sdf_shape, centres, radii, cloud, slots, finger_link,
+                  sdf_origin, sdf_pitch, sdf_shape, sdf_low, low_start, centres, radii, cloud,
+                  slots, finger_link,
                   centroids, patch_normals, scale, lower, upper, basis, clearance, iterations,
                   tolerance, max_step, out_gaps):  # type: ignore[no-untyped-def]
     """Settle in place: ``T`` (4, 4, only its translation moves) and ``q`` (k,) are
@@ -166,7 +167,7 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
             pts = own[fi, :own_n[fi]]
             val, arg = least_grid_value(M, pts, sdf, sdf_start[s], sdf_origin[s],
                                          sdf_pitch[s], sdf_shape[s, 0], sdf_shape[s, 1],
-                                         sdf_shape[s, 2])
+                                         sdf_shape[s, 2], sdf_low, low_start[s])
             if arg < 0:
                 gap = NO_POINT_GAP
                 a_world = R @ patch_normals[fi]

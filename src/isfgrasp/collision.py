@@ -61,6 +61,9 @@ class LinkGeometry:
     link index they belong to; ``sdf`` holds, flattened, one signed-distance grid per
     link (negative inside), grid ``i`` at ``sdf[sdf_start[i]:]`` with corner
     ``sdf_origin[i]``, node pitch ``sdf_pitch[i]`` and ``sdf_shape[i]`` nodes.
+    ``sdf_low`` holds, flattened from ``low_start[i]``, the least node value of each
+    ``LOW_BLOCK``-cube of cells of grid ``i`` (``(n - 2) // LOW_BLOCK + 1`` blocks per axis
+    of ``n`` nodes), a floor under every trilinear value in the block.
     ``sample_block`` puts every sample in a block of its link (a ``BLOCK``-sized cube of
     the link frame) with centre ``block_centre`` and radius ``block_radius`` enclosing
     its samples, so that whole blocks far from the object can be skipped.
@@ -80,6 +83,8 @@ class LinkGeometry:
     sample_block: NDArray[np.int64]
     block_centre: Array
     block_radius: Array
+    sdf_low: Array
+    low_start: NDArray[np.int64]
 
 
 BLOCK = 0.0015  # edge of the link-frame cubes grouping link samples, metres
@@ -96,6 +101,25 @@ def _blocks(samples: Array, owner: NDArray[np.int64]) -> tuple[NDArray[np.int64]
     radius = np.zeros(len(first))
     np.maximum.at(radius, block, np.linalg.norm(samples - centre[block], axis=1))
     return block, np.ascontiguousarray(centre), radius * (1.0 + 1e-9) + 1e-9
+
+
+LOW_BLOCK = 4  # cells per axis of the blocks of ``LinkGeometry.sdf_low``
+
+
+def _block_minima(grid: Array) -> Array:
+    """Least node value of each ``LOW_BLOCK``-cube of cells of a 3-D node grid (block
+    ``b`` of an axis covers nodes ``b * LOW_BLOCK`` to ``(b + 1) * LOW_BLOCK``), flat."""
+    out = grid
+    for axis in range(3):
+        n = out.shape[axis]
+        nb = (n - 2) // LOW_BLOCK + 1
+        pad = [(0, 0)] * 3
+        pad[axis] = (0, nb * LOW_BLOCK + 1 - n)
+        full = np.pad(out, pad, constant_values=np.inf)
+        take = [np.take(full, np.arange(k, k + nb * LOW_BLOCK, LOW_BLOCK), axis=axis)
+                for k in range(LOW_BLOCK + 1)]
+        out = np.minimum.reduce(take)
+    return np.ascontiguousarray(out, dtype=np.float64).reshape(-1)
 
 
 def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
@@ -198,11 +222,13 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
         shape.append(d["shape"])
     all_samples = np.ascontiguousarray(np.concatenate(samples))
     sample_link = np.concatenate(owner)
+    low = [_block_minima(g.reshape(tuple(n))) for g, n in zip(sdf, shape, strict=True)]
     geo = LinkGeometry(
         links, names, tuple(bvh), all_samples,
         np.ascontiguousarray(np.concatenate(normals)), sample_link,
         np.concatenate(sdf), np.array(start, dtype=np.int64), np.array(origin),
         np.array(pitch), np.array(shape, dtype=np.int64), *_blocks(all_samples, sample_link),
+        np.concatenate(low), np.cumsum([0] + [len(x) for x in low]).astype(np.int64),
     )
     _GEOMETRY_CACHE[gripper] = geo
     return geo
@@ -308,7 +334,7 @@ def _trilinear(sdf, base, nx, ny, nz, u, v, w):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def points_in_links(  # type: ignore[no-untyped-def]
     T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin,
-    sdf_pitch, sdf_shape, pts, active, out_min, out_arg
+    sdf_pitch, sdf_shape, sdf_low, low_start, pts, active, out_min, out_arg
 ):
     """Per link, the least signed distance to that link (negative = inside) of object
     points ``pts`` (object frame), by trilinear interpolation in the link's grid, and the
@@ -323,11 +349,13 @@ def points_in_links(  # type: ignore[no-untyped-def]
         M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
         out_min[i], out_arg[i] = least_grid_value(M, pts, sdf, sdf_start[i], sdf_origin[i],
                                                   sdf_pitch[i], sdf_shape[i, 0],
-                                                  sdf_shape[i, 1], sdf_shape[i, 2])
+                                                  sdf_shape[i, 1], sdf_shape[i, 2], sdf_low,
+                                                  low_start[i])
 
 
 @numba.njit(cache=True)
-def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-untyped-def]
+def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz, low,  # type: ignore[no-untyped-def]
+                     lbase):
     """Least trilinear value of the link grid at ``sdf[base:]`` (corner ``o``, pitch ``h``,
     ``nx, ny, nz`` nodes) over ``pts`` (object frame) at link pose ``M``, and the point
     attaining it (``inf``, -1 when none lies inside the grid).
@@ -335,7 +363,11 @@ def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-un
     Each link-frame coordinate is tested against the grid's extent (grown by a hair
     against rounding) as soon as it is known, so most points outside are skipped before
     the other coordinates and the divisions; the exact test on the grid coordinates
-    decides for the rest."""
+    decides for the rest. A point whose block floor (``low[lbase:]``, see
+    :class:`LinkGeometry`) is not below the best value so far, less 1e-12 for the
+    rounding of the interpolation, cannot improve on it and is not interpolated."""
+    my = (ny - 2) // LOW_BLOCK + 1
+    mz = (nz - 2) // LOW_BLOCK + 1
     best = np.inf
     arg = -1
     ex = h * (nx - 1) * (1.0 + 1e-9) + 1e-12
@@ -359,6 +391,10 @@ def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-un
         v = b / h
         w = c / h
         if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
+            continue
+        floor = low[lbase + ((int(u) // LOW_BLOCK) * my + int(v) // LOW_BLOCK) * mz
+                    + int(w) // LOW_BLOCK]
+        if floor - 1e-12 >= best:
             continue
         val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
         if val < best:
@@ -542,7 +578,7 @@ class Collider:
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
                         np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
                         geo.sdf, geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape,
-                        pts, mask, out, arg)
+                        geo.sdf_low, geo.low_start, pts, mask, out, arg)
         return out, arg
 
     def fcl_links(self, gripper2object: Array, q: Array, *, first: bool = False) -> list[str]:

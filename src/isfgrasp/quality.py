@@ -73,7 +73,8 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     start_t = T[:3, 3].copy()
     gaps = np.zeros(len(g.fingers))
     settle_rounds(T, q, *collider.kinematics, geo.links, geo.sdf, geo.sdf_start,
-                  geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, d.centres, d.radii,
+                  geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, geo.sdf_low, geo.low_start,
+                  d.centres, d.radii,
                   collider.cloud, d.slots, d.finger_links, d.centroids, d.patch_normals,
                   d.scale, g.table.lower, g.table.upper, basis, float(clearance),
                   int(iterations), float(tolerance), float(max_step), gaps)
