@@ -252,6 +252,27 @@ def test_jacobian_matches_finite_differences(three: Gripper, tmp_path: Path, see
                 np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7)
 
 
+def test_kernel_matmul_is_blas_matmul() -> None:
+    """The kernels' ``matmul`` (fused multiply-adds over ``k`` in order) gives what ``@``
+    gives; bit for bit where the BLAS accumulates that way (OpenBLAS' FMA kernels: the
+    probe tells), so that plans match those computed with ``@``."""
+    from isfgrasp._kinematics import matmul
+
+    probe_a = np.array([[-1.0, 1.0 + 2.0**-27]])
+    probe_b = np.array([[1.0], [1.0 - 2.0**-27]])
+    fused = float((probe_a @ probe_b)[0, 0]) == -(2.0**-54)  # plain arithmetic gives 0
+    assert float(matmul(probe_a, probe_b)[0, 0]) == -(2.0**-54)
+    rng = np.random.default_rng(0)
+    for n in range(1, 7):
+        for _ in range(300):
+            A = rng.standard_normal((n, n))
+            B = rng.standard_normal((n, n))
+            if fused:
+                assert np.array_equal(matmul(A, B), A @ B)
+            else:
+                np.testing.assert_allclose(matmul(A, B), A @ B, rtol=1e-12, atol=1e-14)
+
+
 # ------------------------------------------------------------------------ conventions
 
 

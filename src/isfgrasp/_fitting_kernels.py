@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._kinematics import chain_jacobian, chain_pose
+from ._kinematics import chain_jacobian, chain_pose, matmul
 from ._nn import nearest_one
 
 
@@ -31,7 +31,7 @@ def exp_so3(r):  # type: ignore[no-untyped-def]
         return R + K
     a = np.sin(theta) / theta
     b = (1.0 - np.cos(theta)) / (theta * theta)
-    return R + a * K + b * (K @ K)
+    return R + a * K + b * matmul(K, K)
 
 
 @numba.njit(cache=True)
@@ -182,7 +182,7 @@ def apply_palm(T, x, centre):  # type: ignore[no-untyped-def]
     for u in range(3):
         M[u, 3] = centre[u] + x[3 + u] - (R[u, 0] * centre[0] + R[u, 1] * centre[1]
                                           + R[u, 2] * centre[2])
-    return M @ T
+    return matmul(M, T)
 
 
 @numba.njit(cache=True)
@@ -197,7 +197,8 @@ def pose_fingers(  # type: ignore[no-untyped-def]
     W = np.empty((F, 4, 4))
     for f in range(F):
         L = flink[f]
-        W[f] = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+        W[f] = matmul(T, chain_pose(origins, axes, types, act, mult, off, cstart[L],
+                                   cstart[L + 1], q))
     for s in range(sel.shape[0]):
         i = sel[s, 0]
         f = sel[s, 1]

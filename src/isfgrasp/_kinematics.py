@@ -15,6 +15,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types as nbtypes
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 JOINT_FIXED = 0
@@ -96,6 +99,37 @@ class KinematicTable:
         return J
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+    """``a * b + c`` rounded once (LLVM's ``fma``)."""
+    sig = nbtypes.float64(nbtypes.float64, nbtypes.float64, nbtypes.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        fnty = ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * 3)
+        fn = builder.module.declare_intrinsic("llvm.fma", [ir.DoubleType()], fnty)
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def matmul(A, B):  # type: ignore[no-untyped-def]
+    """``A @ B`` for the small matrices of the kernels, without a BLAS call (whose cost
+    dominates at 4 x 4). Each entry accumulates ``A[i, k] * B[k, j]`` over ``k`` in order
+    with fused multiply-adds from 0, as OpenBLAS' gemm kernels do, so the results are
+    those of ``@`` bit for bit (checked on random matrices of 1 to 6 rows in the tests)."""
+    n = A.shape[0]
+    m = B.shape[1]
+    C = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            s = 0.0
+            for k in range(A.shape[1]):
+                s = _fma(A[i, k], B[k, j], s)
+            C[i, j] = s
+    return C
+
+
 @numba.njit(cache=True)
 def _motion(axis: Array, jtype: int, value: float) -> Array:
     M = np.eye(4)
@@ -130,7 +164,7 @@ def chain_pose(  # type: ignore[no-untyped-def]
         value = 0.0
         if actuated[j] >= 0:
             value = multiplier[j] * q[actuated[j]] + offset[j]
-        T = T @ origins[j] @ _motion(axes[j], types[j], value)
+        T = matmul(matmul(T, origins[j]), _motion(axes[j], types[j], value))
     return T
 
 
@@ -153,7 +187,7 @@ def chain_jacobian(  # type: ignore[no-untyped-def]
         value = 0.0
         if actuated[j] >= 0:
             value = multiplier[j] * q[actuated[j]] + offset[j]
-        Tj = T @ origins[j]  # joint frame in base, before its own motion
+        Tj = matmul(T, origins[j])  # joint frame in base, before its own motion
         a = Tj[:3, :3] @ axes[j]
         k = actuated[j]
         if k >= 0 and types[j] != JOINT_FIXED:
@@ -171,5 +205,5 @@ def chain_jacobian(  # type: ignore[no-untyped-def]
                 out[i, 0, k] += m * d0
                 out[i, 1, k] += m * d1
                 out[i, 2, k] += m * d2
-        T = Tj @ _motion(axes[j], types[j], value)
+        T = matmul(Tj, _motion(axes[j], types[j], value))
     return out

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._kinematics import chain_jacobian, chain_pose
+from ._kinematics import chain_jacobian, chain_pose, matmul
 from .collision import least_grid_value, sdf_gradient
 
 __all__ = ["settle_rounds"]
@@ -35,7 +35,8 @@ def _gather(T, q, origins, axes, types, act, mult, off, cstart, links, centres, 
     r = np.empty(n)
     for i in range(n):
         L = links[i]
-        M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+        M = matmul(T, chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1],
+                                 q))
         for a in range(3):
             c[i, a] = (M[a, 0] * centres[i, 0] + M[a, 1] * centres[i, 1]
                        + M[a, 2] * centres[i, 2] + M[a, 3])
@@ -157,7 +158,8 @@ def settle_rounds(T, q, origins, axes, types, act, mult, off, cstart, links, sdf
         for fi in range(nf):
             s = slots[fi]
             L = finger_link[fi]
-            M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+            M = matmul(T, chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1],
+                                 q))
             R = np.ascontiguousarray(M[:3, :3])
             if own_n[fi] < 0 or _box_drift(M, own_at[fi], sdf_origin[s], sdf_pitch[s],
                                            sdf_shape[s]) > 0.5 * SLACK:

@@ -37,7 +37,7 @@ import trimesh
 from numpy.typing import NDArray
 from pykdtree.kdtree import KDTree
 
-from ._kinematics import chain_pose
+from ._kinematics import chain_pose, matmul
 from ._nn import nearest_one
 from ._urdf import winding_numbers
 
@@ -274,7 +274,8 @@ def link_samples_sd(  # type: ignore[no-untyped-def]
     W = np.empty((links.shape[0], 4, 4))
     for i in range(links.shape[0]):
         L = links[i]
-        W[i] = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+        W[i] = matmul(T, chain_pose(origins, axes, types, act, mult, off, cstart[L],
+                                   cstart[L + 1], q))
     skip = np.zeros(b_radius.shape[0], dtype=np.int8)  # 0 not yet known, 1 skip, 2 compute
     for s in range(samples.shape[0]):
         M = W[owner[s]]
@@ -346,7 +347,8 @@ def points_in_links(  # type: ignore[no-untyped-def]
         if not active[i]:
             continue
         L = links[i]
-        M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
+        M = matmul(T, chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1],
+                                 q))
         out_min[i], out_arg[i] = least_grid_value(M, pts, sdf, sdf_start[i], sdf_origin[i],
                                                   sdf_pitch[i], sdf_shape[i, 0],
                                                   sdf_shape[i, 1], sdf_shape[i, 2], sdf_low,
