@@ -537,7 +537,7 @@ class Collider:
             for i in range(len(geo.links))])
 
     def link_sample_distances(self, gripper2object: Array, q: Array, *, guard: bool = False,
-                              rows: NDArray[np.int64] | None = None,
+                              rows: NDArray[np.int64] | slice | None = None,
                               within: float = np.inf,
                               ) -> tuple[Array, Array, NDArray[np.int64]]:
         """Per link sample (or per guard sample, a spread subset of 256 per link, or the

@@ -234,13 +234,14 @@ def finger_contacts(collider: Collider, gripper2object: Array, q: Array, *,
     pts, nrm, vel = [], [], []
     for f, Jc in zip(g.fingers, centroid_jac, strict=True):
         slot = int(np.flatnonzero(geo.links == f.link_index)[0])
-        rows = np.flatnonzero(geo.sample_link == slot)
+        lo, hi = np.searchsorted(geo.sample_link, [slot, slot + 1])  # samples are by link
+        rows = slice(int(lo), int(hi))
         # samples farther than ``within`` from the object fail the test below (their
         # signed distance exceeds it less the surfel radius), so they may be skipped
         sd, d, nn = collider.link_sample_distances(T, q, rows=rows, within=within)
         near = np.flatnonzero((np.abs(sd) <= distance) & (d < NEAR))
         n = index.normals[nn[near]]
-        local = geo.samples[rows[near]]
+        local = geo.samples[rows][near]
         J = np.einsum("ij,mjk->mik", R,
                       g.table.point_jacobian(f.link_index, q, local)) * sign[None, None, :]
         # How fast each point approaches the surface as the finger closes, relative to the

@@ -164,9 +164,11 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
     the same way (two fingers: ``cos`` of half the angle between their normals).
     """
     cov, normals = [], []
-    for pts, nrm in gripper.finger_points(q):
-        world = transform_points(gripper2object, pts)
-        on = surface(world, upper=distance * 1.0001) <= distance
+    posed = gripper.finger_points(q)
+    world = [transform_points(gripper2object, pts) for pts, _ in posed]
+    near = surface(np.concatenate(world), upper=distance * 1.0001) <= distance  # one query
+    ends = np.cumsum([len(w) for w in world])
+    for (_, nrm), on in zip(posed, np.split(near, ends[:-1]), strict=True):
         cov.append(float(np.mean(on)))
         if on.any():
             n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
