@@ -14,8 +14,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ._collision_kernels import least_grid_value, sdf_gradient
 from ._kinematics import chain_jacobian, chain_pose, matmul
-from .collision import least_grid_value, sdf_gradient
 
 __all__ = ["settle_rounds"]
 
