@@ -31,14 +31,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import fcl
-import numba
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 from pykdtree.kdtree import KDTree
 
-from ._kinematics import chain_pose
-from ._nn import nearest_one
+from ._collision_kernels import (
+    LOW_BLOCK,
+    _most_clear_block,
+    _sd_many,
+    link_samples_sd,
+    points_in_links,
+)
 from ._urdf import winding_numbers
 
 if TYPE_CHECKING:
@@ -47,7 +51,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance"]
+__all__ = ["LinkGeometry", "CollisionReport", "Collider", "link_geometry", "object_signed_distance",
+           "most_clear_block"]
 
 Array = NDArray[np.float64]
 
@@ -60,6 +65,12 @@ class LinkGeometry:
     link index they belong to; ``sdf`` holds, flattened, one signed-distance grid per
     link (negative inside), grid ``i`` at ``sdf[sdf_start[i]:]`` with corner
     ``sdf_origin[i]``, node pitch ``sdf_pitch[i]`` and ``sdf_shape[i]`` nodes.
+    ``sdf_low`` holds, flattened from ``low_start[i]``, the least node value of each
+    ``LOW_BLOCK``-cube of cells of grid ``i`` (``(n - 2) // LOW_BLOCK + 1`` blocks per axis
+    of ``n`` nodes), a floor under every trilinear value in the block.
+    ``sample_block`` puts every sample in a block of its link (a ``BLOCK``-sized cube of
+    the link frame) with centre ``block_centre`` and radius ``block_radius`` enclosing
+    its samples, so that whole blocks far from the object can be skipped.
     """
 
     links: NDArray[np.int64]  # link indices (into the kinematic table) with geometry
@@ -73,6 +84,43 @@ class LinkGeometry:
     sdf_origin: Array
     sdf_pitch: Array
     sdf_shape: NDArray[np.int64]
+    sample_block: NDArray[np.int64]
+    block_centre: Array
+    block_radius: Array
+    sdf_low: Array
+    low_start: NDArray[np.int64]
+
+
+BLOCK = 0.0015  # edge of the link-frame cubes grouping link samples, metres
+
+
+def _blocks(samples: Array, owner: NDArray[np.int64]) -> tuple[NDArray[np.int64], Array, Array]:
+    """``(block of each sample, block centres, block radii)``: samples grouped by link
+    and ``BLOCK`` cube; a block's radius (grown by a hair) encloses its samples."""
+    cube = np.floor(samples / BLOCK).astype(np.int64)
+    keys = np.column_stack([owner, cube])
+    _, first, block = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    block = block.reshape(-1).astype(np.int64)
+    centre = (cube[first] + 0.5) * BLOCK
+    radius = np.zeros(len(first))
+    np.maximum.at(radius, block, np.linalg.norm(samples - centre[block], axis=1))
+    return block, np.ascontiguousarray(centre), radius * (1.0 + 1e-9) + 1e-9
+
+
+def _block_minima(grid: Array) -> Array:
+    """Least node value of each ``LOW_BLOCK``-cube of cells of a 3-D node grid (block
+    ``b`` of an axis covers nodes ``b * LOW_BLOCK`` to ``(b + 1) * LOW_BLOCK``), flat."""
+    out = grid
+    for axis in range(3):
+        n = out.shape[axis]
+        nb = (n - 2) // LOW_BLOCK + 1
+        pad = [(0, 0)] * 3
+        pad[axis] = (0, nb * LOW_BLOCK + 1 - n)
+        full = np.pad(out, pad, constant_values=np.inf)
+        take = [np.take(full, np.arange(k, k + nb * LOW_BLOCK, LOW_BLOCK), axis=axis)
+                for k in range(LOW_BLOCK + 1)]
+        out = np.minimum.reduce(take)
+    return np.ascontiguousarray(out, dtype=np.float64).reshape(-1)
 
 
 def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
@@ -173,159 +221,18 @@ def link_geometry(gripper: Gripper, *, sample_spacing: float = 0.0008,
         origin.append(d["origin"])
         pitch.append(float(d["pitch"]))
         shape.append(d["shape"])
+    all_samples = np.ascontiguousarray(np.concatenate(samples))
+    sample_link = np.concatenate(owner)
+    low = [_block_minima(g.reshape(tuple(n))) for g, n in zip(sdf, shape, strict=True)]
     geo = LinkGeometry(
-        links, names, tuple(bvh), np.ascontiguousarray(np.concatenate(samples)),
-        np.ascontiguousarray(np.concatenate(normals)), np.concatenate(owner),
+        links, names, tuple(bvh), all_samples,
+        np.ascontiguousarray(np.concatenate(normals)), sample_link,
         np.concatenate(sdf), np.array(start, dtype=np.int64), np.array(origin),
-        np.array(pitch), np.array(shape, dtype=np.int64),
+        np.array(pitch), np.array(shape, dtype=np.int64), *_blocks(all_samples, sample_link),
+        np.concatenate(low), np.cumsum([0] + [len(x) for x in low]).astype(np.int64),
     )
     _GEOMETRY_CACHE[gripper] = geo
     return geo
-
-
-@numba.njit(cache=True)
-def _signed_distance(  # type: ignore[no-untyped-def]
-    g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, x, y, z
-):
-    """(signed distance, distance to the nearest sample, nearest sample) of one point.
-
-    Each object sample stands for a disc ("surfel") of radius ``rho`` in its tangent
-    plane; the distance is to that disc, signed by the side of the plane.
-    """
-    b, d2 = nearest_one(g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, x, y, z)
-    dx = x - obj_p[b, 0]
-    dy = y - obj_p[b, 1]
-    dz = z - obj_p[b, 2]
-    s = dx * obj_n[b, 0] + dy * obj_n[b, 1] + dz * obj_n[b, 2]
-    d = np.sqrt(d2)
-    tang = np.sqrt(max(d2 - s * s, 0.0))
-    over = max(tang - rho, 0.0)
-    mag = np.sqrt(s * s + over * over)
-    return (mag if s >= 0.0 else -mag), d, b
-
-
-@numba.njit(cache=True)
-def link_samples_sd(  # type: ignore[no-untyped-def]
-    T, q, origins, axes, types, act, mult, off, cstart, links, samples, owner, g_origin,
-    g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, out_sd, out_d, out_nn
-):
-    """Signed distance to the object of every link sample at pose ``T``, joints ``q``,
-    with the distance to the nearest object sample and its index."""
-    W = np.empty((links.shape[0], 4, 4))
-    for i in range(links.shape[0]):
-        L = links[i]
-        W[i] = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
-    for s in range(samples.shape[0]):
-        M = W[owner[s]]
-        x = M[0, 0] * samples[s, 0] + M[0, 1] * samples[s, 1] + M[0, 2] * samples[s, 2] + M[0, 3]
-        y = M[1, 0] * samples[s, 0] + M[1, 1] * samples[s, 1] + M[1, 2] * samples[s, 2] + M[1, 3]
-        z = M[2, 0] * samples[s, 0] + M[2, 1] * samples[s, 1] + M[2, 2] * samples[s, 2] + M[2, 3]
-        sd, d, b = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, g_cdist,
-                                    obj_p, obj_n,
-                                    rho, x, y, z)
-        out_sd[s] = sd
-        out_d[s] = d
-        out_nn[s] = b
-
-
-@numba.njit(cache=True)
-def _trilinear(sdf, base, nx, ny, nz, u, v, w):  # type: ignore[no-untyped-def]
-    a = int(u)
-    b = int(v)
-    c = int(w)
-    fu = u - a
-    fv = v - b
-    fw = w - c
-    val = 0.0
-    for da in range(2):
-        for db in range(2):
-            for dc in range(2):
-                wt = (fu if da else 1 - fu) * (fv if db else 1 - fv) * (fw if dc else 1 - fw)
-                val += wt * sdf[base + ((a + da) * ny + (b + db)) * nz + (c + dc)]
-    return val
-
-
-@numba.njit(cache=True)
-def points_in_links(  # type: ignore[no-untyped-def]
-    T, q, origins, axes, types, act, mult, off, cstart, links, sdf, sdf_start, sdf_origin,
-    sdf_pitch, sdf_shape, pts, active, out_min, out_arg
-):
-    """Per link, the least signed distance to that link (negative = inside) of object
-    points ``pts`` (object frame), by trilinear interpolation in the link's grid, and the
-    point attaining it; +inf / -1 if no point lies within the grid or the link is not
-    ``active``."""
-    for i in range(links.shape[0]):
-        out_min[i] = np.inf
-        out_arg[i] = -1
-        if not active[i]:
-            continue
-        L = links[i]
-        M = T @ chain_pose(origins, axes, types, act, mult, off, cstart[L], cstart[L + 1], q)
-        out_min[i], out_arg[i] = least_grid_value(M, pts, sdf, sdf_start[i], sdf_origin[i],
-                                                  sdf_pitch[i], sdf_shape[i, 0],
-                                                  sdf_shape[i, 1], sdf_shape[i, 2])
-
-
-@numba.njit(cache=True)
-def least_grid_value(M, pts, sdf, base, o, h, nx, ny, nz):  # type: ignore[no-untyped-def]
-    """Least trilinear value of the link grid at ``sdf[base:]`` (corner ``o``, pitch ``h``,
-    ``nx, ny, nz`` nodes) over ``pts`` (object frame) at link pose ``M``, and the point
-    attaining it (``inf``, -1 when none lies inside the grid)."""
-    best = np.inf
-    arg = -1
-    for s in range(pts.shape[0]):
-        dx = pts[s, 0] - M[0, 3]
-        dy = pts[s, 1] - M[1, 3]
-        dz = pts[s, 2] - M[2, 3]
-        # link frame: R^T (p - t)
-        u = (M[0, 0] * dx + M[1, 0] * dy + M[2, 0] * dz - o[0]) / h
-        v = (M[0, 1] * dx + M[1, 1] * dy + M[2, 1] * dz - o[1]) / h
-        w = (M[0, 2] * dx + M[1, 2] * dy + M[2, 2] * dz - o[2]) / h
-        if u < 0 or v < 0 or w < 0 or u >= nx - 1 or v >= ny - 1 or w >= nz - 1:
-            continue
-        val = _trilinear(sdf, base, nx, ny, nz, u, v, w)
-        if val < best:
-            best = val
-            arg = s
-    return best, arg
-
-
-@numba.njit(cache=True)
-def sdf_gradient(sdf, base, origin, h, shape, p):  # type: ignore[no-untyped-def]
-    """Unit gradient (link frame) of a link's grid at link-frame point ``p``."""
-    g = np.zeros(3)
-    nx, ny, nz = shape[0], shape[1], shape[2]
-    lim = np.array([nx - 1.0, ny - 1.0, nz - 1.0])
-    for k in range(3):
-        pp = p.copy()
-        pm = p.copy()
-        pp[k] += 0.5 * h
-        pm[k] -= 0.5 * h
-        up = (pp - origin) / h
-        um = (pm - origin) / h
-        for j in range(3):
-            up[j] = min(max(up[j], 0.0), lim[j] - 1e-9)
-            um[j] = min(max(um[j], 0.0), lim[j] - 1e-9)
-        g[k] = (_trilinear(sdf, base, nx, ny, nz, up[0], up[1], up[2])
-                - _trilinear(sdf, base, nx, ny, nz, um[0], um[1], um[2])) / h
-    n = np.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2)
-    if n > 0:
-        g /= n
-    return g
-
-
-@numba.njit(cache=True)
-def _in_spheres(pts, centres, radii):  # type: ignore[no-untyped-def]
-    out = np.zeros(pts.shape[0], dtype=np.bool_)
-    for s in range(pts.shape[0]):
-        for c in range(centres.shape[0]):
-            dx = pts[s, 0] - centres[c, 0]
-            dy = pts[s, 1] - centres[c, 1]
-            dz = pts[s, 2] - centres[c, 2]
-            if dx * dx + dy * dy + dz * dz <= radii[c] * radii[c]:
-                out[s] = True
-                break
-    return out
 
 
 @dataclass(frozen=True)
@@ -353,14 +260,15 @@ def object_signed_distance(index: ObjectIndex, points: Array) -> Array:
     return out
 
 
-@numba.njit(cache=True)
-def _sd_many(  # type: ignore[no-untyped-def]
-    g_origin, g_cell, g_shape, g_start, g_index, g_cdist, obj_p, obj_n, rho, p, out
-):
-    for s in range(p.shape[0]):
-        out[s] = _signed_distance(g_origin, g_cell, g_shape, g_start, g_index, g_cdist,
-                                  obj_p, obj_n,
-                                  rho, p[s, 0], p[s, 1], p[s, 2])[0]
+def most_clear_block(index: ObjectIndex, points: Array, blocks: int) -> int:
+    """Split ``points`` (n, 3) into ``blocks`` equal consecutive blocks; the first block
+    whose least signed distance to the object samples is largest (``argmax`` of the
+    blocks' minima of :func:`object_signed_distance`)."""
+    g = index.grid
+    p = np.ascontiguousarray(points, np.float64)
+    return int(_most_clear_block(g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
+                                 index.points, index.normals, index.surfel_radius, p,
+                                 len(p) // blocks))
 
 
 class Collider:
@@ -403,16 +311,21 @@ class Collider:
             for i in range(len(geo.links))])
 
     def link_sample_distances(self, gripper2object: Array, q: Array, *, guard: bool = False,
-                              rows: NDArray[np.int64] | None = None,
+                              rows: NDArray[np.int64] | slice | None = None,
+                              within: float = np.inf,
                               ) -> tuple[Array, Array, NDArray[np.int64]]:
         """Per link sample (or per guard sample, a spread subset of 256 per link, or the
         samples ``rows``): signed distance to the object, distance to the nearest object
-        sample (the signed value is trusted below ``NEAR``), and that sample's index."""
+        sample (the signed value is trusted below ``NEAR``), and that sample's index.
+        Samples shown to lie farther than ``within`` from every object sample may come
+        back as ``inf, inf, -1`` (their signed distance exceeds ``within`` less the
+        surfel radius in size)."""
         geo = self.geometry
         if rows is None and guard:
             rows = self.guard_rows
         samples = geo.samples if rows is None else geo.samples[rows]
         owner = geo.sample_link if rows is None else geo.sample_link[rows]
+        block = geo.sample_block if rows is None else geo.sample_block[rows]
         sd = np.empty(len(samples))
         d = np.empty(len(samples))
         nn = np.empty(len(samples), dtype=np.int64)
@@ -421,8 +334,9 @@ class Collider:
                         np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
                         np.ascontiguousarray(samples), np.ascontiguousarray(owner),
                         g.origin, g.cell, g.shape, g.start, g.index, g.centre_dist,
-                        self.index.points, self.index.normals, self.index.surfel_radius, sd, d,
-                        nn)
+                        self.index.points, self.index.normals, self.index.surfel_radius,
+                        np.ascontiguousarray(block), geo.block_centre, geo.block_radius,
+                        g.exact, g.band, float(within), sd, d, nn)
         return sd, d, nn
 
     def object_in_links(self, gripper2object: Array, q: Array, *, points: Array | None = None,
@@ -440,11 +354,12 @@ class Collider:
         points_in_links(np.ascontiguousarray(gripper2object, np.float64),
                         np.ascontiguousarray(q, np.float64), *self.kinematics, geo.links,
                         geo.sdf, geo.sdf_start, geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape,
-                        pts, mask, out, arg)
+                        geo.sdf_low, geo.low_start, pts, mask, out, arg)
         return out, arg
 
-    def fcl_links(self, gripper2object: Array, q: Array) -> list[str]:
-        """Names of the links whose mesh intersects the object mesh (exact, meshes only)."""
+    def fcl_links(self, gripper2object: Array, q: Array, *, first: bool = False) -> list[str]:
+        """Names of the links whose mesh intersects the object mesh (exact, meshes only);
+        with ``first``, only the first such link (order of ``geometry.names``)."""
         if self._object is None:
             return []
         poses = self.gripper.table.link_poses(q)
@@ -458,6 +373,8 @@ class Collider:
             res = fcl.CollisionResult()
             if fcl.collide(obj, self._object, req, res):
                 hits.append(name)
+                if first:
+                    break
         return hits
 
     def _inside_mesh(self, gripper2object: Array, q: Array, link: int,
@@ -479,7 +396,7 @@ class Collider:
         if self._object is not None:
             if depth > self.tolerance:  # object points inside a link: no need to ask fcl
                 return CollisionReport(True, depth, geo.names[i_worst])
-            hits = self.fcl_links(gripper2object, q)
+            hits = self.fcl_links(gripper2object, q, first=True)
             if hits:
                 return CollisionReport(True, depth, hits[0])
             # No surface crossing: each link is wholly outside or wholly inside. The sign at

@@ -73,7 +73,8 @@ def settle(collider: Collider, gripper2object: Array, q: Array, *, clearance: fl
     start_t = T[:3, 3].copy()
     gaps = np.zeros(len(g.fingers))
     settle_rounds(T, q, *collider.kinematics, geo.links, geo.sdf, geo.sdf_start,
-                  geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, d.centres, d.radii,
+                  geo.sdf_origin, geo.sdf_pitch, geo.sdf_shape, geo.sdf_low, geo.low_start,
+                  d.centres, d.radii,
                   collider.cloud, d.slots, d.finger_links, d.centroids, d.patch_normals,
                   d.scale, g.table.lower, g.table.upper, basis, float(clearance),
                   int(iterations), float(tolerance), float(max_step), gaps)
@@ -163,9 +164,11 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
     the same way (two fingers: ``cos`` of half the angle between their normals).
     """
     cov, normals = [], []
-    for pts, nrm in gripper.finger_points(q):
-        world = transform_points(gripper2object, pts)
-        on = surface(world, upper=distance * 1.0001) <= distance
+    posed = gripper.finger_points(q)
+    world = [transform_points(gripper2object, pts) for pts, _ in posed]
+    near = surface(np.concatenate(world), upper=distance * 1.0001) <= distance  # one query
+    ends = np.cumsum([len(w) for w in world])
+    for (_, nrm), on in zip(posed, np.split(near, ends[:-1]), strict=True):
         cov.append(float(np.mean(on)))
         if on.any():
             n = (nrm[on] @ gripper2object[:3, :3].T).mean(axis=0)
