@@ -246,13 +246,16 @@ def test_cli_plans_a_view_with_negative_viewpoint_numbers(tmp_path: Path) -> Non
         assert np.asarray(g["pregrasp_pose"]).shape == (4, 4)
         assert set(g["contact_seen"]) == {"finger_left", "finger_right"}
     assert doc["scene"]["completion"] == "ridge"
+    assert doc["scene"]["normal_fit"] == "quadric"
     assert doc["scene"]["segments"][0]["completed_points"] > 0
     out2 = tmp_path / "g2.json"
     assert main(["plan", str(pcd), "--gripper", "groove-r10", "--viewpoint", *vp,
                  "--table", "auto", "--samples", "4", "--completion", "none",
-                 "-o", str(out2)]) == 0
+                 "--normal-fit", "plane", "-o", str(out2)]) == 0
     doc2 = json.loads(out2.read_text())
+    jsonschema.validate(doc2, json.loads(SCHEMA.read_text()))
     assert doc2["scene"]["completion"] == "none"
+    assert doc2["scene"]["normal_fit"] == "plane"
     assert doc2["scene"]["segments"][0]["completed_points"] == 0
 
 

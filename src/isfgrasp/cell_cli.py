@@ -2,8 +2,8 @@
 
 ``plan`` runs here when it is given several files, or any of ``--table``, ``--approach``,
 ``--approach-cone``, ``--camera-pose``, ``--viewpoint``, ``--crop``, ``--unseen``,
-``--pregrasp-distance``, ``--completion``; otherwise :mod:`isfgrasp.cli` plans on one
-object as before.
+``--pregrasp-distance``, ``--completion``, ``--normal-fit``; otherwise :mod:`isfgrasp.cli`
+plans on one object as before.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
 
 CELL_OPTIONS = ("table", "approach", "approach_cone", "camera_pose", "viewpoint", "crop",
-                "unseen", "pregrasp_distance", "completion")
+                "unseen", "pregrasp_distance", "completion", "normal_fit")
 
 
 def accept_negative_numbers(parser: argparse.ArgumentParser) -> None:
@@ -58,6 +58,9 @@ def cell_options(p: argparse.ArgumentParser) -> None:
                    help="how each part's hidden side is completed: each cross-section "
                         "reflected about its ridge (ridge, default), one vertical mirror "
                         "plane (mirror), their union (both), or not at all (none)")
+    p.add_argument("--normal-fit", choices=["quadric", "plane"],
+                   help="the clouds' normals: of each point's local quadric (quadric, "
+                        "default) or of its neighbours' plane (plane)")
     p.add_argument("--crop", type=float, nargs=6, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
                    help="workspace box, world frame, metres")
 
@@ -133,6 +136,8 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
         kw["complete"] = False
     elif args.completion is not None:
         kw["completion"] = args.completion
+    if args.normal_fit is not None:
+        kw["normal_fit"] = args.normal_fit
     if args.crop is not None:
         kw["crop"] = (tuple(args.crop[:3]), tuple(args.crop[3:]))
     mesh_input = len(files) == 1 and files[0].suffix.lower() in MESH_SUFFIXES and \
