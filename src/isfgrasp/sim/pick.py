@@ -416,11 +416,20 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
                       tuple(settle), time.perf_counter() - t_start, tuple(notes))
 
 
-def _thin(points: Array, n: int = 20000) -> Array:
+def _thin(points: Array, n: int = 20000, parts: int = 15000, above: float = 0.0015) -> Array:
+    """At most ``n`` of the points for the picture, seeded: up to ``parts`` of those more
+    than ``above`` over the table (z = 0) first, the table's in what is left (the table
+    is most of a view; thinned evenly it left the parts a few hundred points)."""
     if len(points) <= n:
         return points
-    idx = np.random.default_rng(0).choice(len(points), n, replace=False)
-    return points[np.sort(idx)]
+    rng = np.random.default_rng(0)
+    up = np.flatnonzero(points[:, 2] > above)
+    down = np.flatnonzero(points[:, 2] <= above)
+    if len(up) > parts:
+        up = rng.choice(up, parts, replace=False)
+    if len(down) > n - len(up):
+        down = rng.choice(down, n - len(up), replace=False)
+    return points[np.sort(np.concatenate([up, down]))]
 
 
 def pick_dict(report: PickReport) -> dict[str, Any]:

@@ -90,7 +90,7 @@ def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
     top = shown[shown[:, 2] > _ABOVE]
     if len(top):
         t = top[:: max(1, len(top) // 6000)]
-        ax.scatter(t[:, 0], t[:, 1], t[:, 2], s=1.5, color=CLOUD_RGB, alpha=0.85,
+        ax.scatter(t[:, 0], t[:, 1], t[:, 2], s=2.0, color=CLOUD_RGB, alpha=0.85,
                    depthshade=False, linewidths=0)
     style_axes(ax, ("x", "y", "z"), frame="table")
     if a.grasp is None:
