@@ -235,6 +235,32 @@ def test_quadric_normals_stay_true_out_to_the_silhouette() -> None:
     assert rim_error("plane") > 1.5
 
 
+def test_quadric_normals_without_smoothing() -> None:
+    # the quadric is fitted for its normals even when the points are not moved onto it
+    # (measured p90 0.08 degrees at the rim; the PCA plane's 2.8)
+    view = _sphere_view()
+    prep = preprocess_views(view, smooth=False)
+    truth = prep.points / np.linalg.norm(prep.points, axis=1, keepdims=True)
+    ray = view.viewpoint - prep.points
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    rim = np.einsum("ij,ij->i", truth, ray) < 0.3
+    cos = np.clip(np.einsum("ij,ij->i", truth[rim], prep.normals[rim]), -1, 1)
+    assert np.percentile(np.degrees(np.arccos(cos)), 90) < 0.5
+
+
+def test_normal_fit_chooses_the_normals_not_the_points() -> None:
+    # the smoothing moves each point by its quadric height along the direction that height
+    # was measured in, whichever normals are reported; on a noisy box the edges are where
+    # the two normals differ most
+    box = trimesh.creation.box((0.06, 0.04, 0.03))
+    cam = Camera.from_fov(320, 240, 40.0, look_at((0.25, 0.1, 0.2), (0, 0, 0)))
+    view = view_from_depth(render_depth(box, cam, noise_std=0.0005, seed=0))
+    quadric = preprocess_views(view, normal_fit="quadric")
+    plane = preprocess_views(view, normal_fit="plane")
+    assert np.array_equal(quadric.points, plane.points)
+    assert not np.allclose(quadric.normals, plane.normals)
+
+
 def test_smoothing_reduces_noise_on_a_sphere() -> None:
     view = _sphere_view(noise=0.0005)
     rough = preprocess_views(view, smooth=False)

@@ -403,14 +403,15 @@ def preprocess_views(
         mean_d, count = mean_capped(dist, ko, 4 * radius, radius)
         ok = (mean_d <= mean_d.mean() + outlier_std * mean_d.std()) | (count >= max(3, ko // 4))
     kn = min(int(k_normals) + 1, k)
+    # the quadric is fitted when either the smoothing or its normals are asked for
     normals, height, count, qnormals = local_surfaces(points, idx[:, :kn], dist[:, :kn], ok,
-                                                      _CUT_FACTOR, bool(smooth))
-    if normal_fit == "quadric":
-        normals = qnormals
+                                                      _CUT_FACTOR,
+                                                      bool(smooth) or normal_fit == "quadric")
     sel = np.flatnonzero(ok & (count >= 3))  # no plane through fewer than 3 points
-    points, normals, view_index = points[sel], normals[sel], view_index[sel]
-    if smooth:
-        points = points + height[sel, None] * normals
+    points, view_index = points[sel], view_index[sel]
+    if smooth:  # the height is measured along the PCA plane's normal, so move along it
+        points = points + height[sel, None] * normals[sel]
+    normals = (qnormals if normal_fit == "quadric" else normals)[sel]
     if given is not None:
         normals = given[sel]
     viewpoints = np.stack([v.viewpoint for v in vlist])

@@ -416,7 +416,13 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
                       tuple(settle), time.perf_counter() - t_start, tuple(notes))
 
 
-def _thin(points: Array, n: int = 20000, parts: int = 15000, above: float = 0.0015) -> Array:
+ABOVE_TABLE = 0.003
+"""Points higher than this over the table (m, six times the camera's depth noise) count as
+parts' in the pick picture and in the cloud kept for it."""
+
+
+def _thin(points: Array, n: int = 20000, parts: int = 15000,
+          above: float = ABOVE_TABLE) -> Array:
     """At most ``n`` of the points for the picture, seeded: up to ``parts`` of those more
     than ``above`` over the table (z = 0) first, the table's in what is left (the table
     is most of a view; thinned evenly it left the parts a few hundred points)."""

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from ..gripper import Gripper
-    from .pick import PickAttempt, PickReport
+    from .pick import ABOVE_TABLE, PickAttempt, PickReport
 
 __all__ = ["render_pick", "pick_figure"]
 
@@ -46,9 +46,7 @@ PANEL_INCHES = (4.0, 4.0)
 _OK_RGB = (0.0, 0.45, 0.15)
 _MISS_RGB = (0.75, 0.0, 0.0)
 _TABLE_RGB = (0.62, 0.62, 0.62)
-_ABOVE = 3.0
-"""Points higher than this above the table (mm, six times the depth noise) are drawn as
-parts."""
+_ABOVE = ABOVE_TABLE * 1e3  # mm, as the picture is drawn
 
 
 def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
