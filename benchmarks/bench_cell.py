@@ -169,7 +169,7 @@ def execution_model(gripper: Any, sim_mesh: Any,
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
            samples: int, completion: str = "ridge", normal_fit: str = "quadric",
-           seed: int = 0) -> dict[str, Any]:
+           seed: int = 0, unheld: str = "fallback") -> dict[str, Any]:
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
     sim_mesh, dev_mm = sim_geometry(mesh)
@@ -185,7 +185,8 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     settle_mm, settle_deg = pose_change(P0, P)
     settle_wall = time.perf_counter() - t0
     cfg = CellConfig(plan=PlanConfig(samples=samples, seed=seed), table=(0.0, 0.0, 1.0, 0.0),
-                     completion=completion, normal_fit=normal_fit)
+                     completion=completion, normal_fit=normal_fit,
+                     unheld=unheld)
     runs, grasps, posed = plan_all(gripper, mesh, P, azimuths, cfg)
     # one model per part: exact near every top grasp (object frame). A part at rest in the
     # coarse whole-part model need not be at rest in this one (a toy car rolls 1.7 mm on
@@ -244,7 +245,8 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
             views: list[int], samples: int, save: Any, completion: str = "ridge",
-            normal_fit: str = "quadric", first: int = 0) -> list[dict[str, Any]]:
+            normal_fit: str = "quadric", first: int = 0, unheld: str = "fallback"
+            ) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
@@ -259,7 +261,8 @@ def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: i
                           cell_config=CellConfig(plan=PlanConfig(samples=samples, seed=s),
                                                  table=(0.0, 0.0, 1.0, 0.0),
                                                  completion=completion,
-                                                 normal_fit=normal_fit))
+                                                 normal_fit=normal_fit,
+                                                 unheld=unheld))
             doc = pick_dict(report)
             doc["scene"] = s
             doc["views"] = v
@@ -284,7 +287,8 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
                   f"at end {meta['load_end']}. Command: `{meta['command']}`; wall time "
                   f"{meta['total_s']:.0f} s; {meta['samples']} samples; azimuths "
                   f"{', '.join(f'{a:g}' for a in meta['azimuths'])}; normals "
-                  f"{meta.get('normal_fit', 'plane')}; seed {meta.get('seed', 0)} (clutter: "
+                  f"{meta.get('normal_fit', 'plane')}; unheld {meta.get('unheld', 'drop')}; "
+                  f"seed {meta.get('seed', 0)} (clutter: "
                   "scene k seeds drop, noise and planner with k).", ""]
     for r in rows:
         if r.get("error"):
@@ -367,6 +371,9 @@ def main() -> None:
     ap.add_argument("--clutter-views", default="1,2")
     ap.add_argument("--completion", default="ridge", choices=["ridge", "mirror", "both"])
     ap.add_argument("--normal-fit", default="quadric", choices=["quadric", "plane"])
+    ap.add_argument("--unheld", default="fallback", choices=["fallback", "drop"],
+                    help="CellConfig.unheld: with no grasp that passes the hold check, "
+                         "return none or those that fail it")
     ap.add_argument("--seed", type=int, default=0,
                     help="single parts: the views' noise and the planner's seed")
     ap.add_argument("--skip-single", action="store_true")
@@ -384,6 +391,7 @@ def main() -> None:
                             "load_start": _load(), "samples": args.samples,
                             "azimuths": azimuths, "completion": args.completion,
                             "normal_fit": args.normal_fit, "seed": args.seed,
+                            "unheld": args.unheld,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
@@ -407,7 +415,7 @@ def main() -> None:
         for obj in objects:
             try:
                 row = single(gripper, obj, shared, azimuths, args.samples, args.completion,
-                             args.normal_fit, args.seed)
+                             args.normal_fit, args.seed, args.unheld)
             except Exception as exc:  # one object must not stop the benchmark
                 row = {"object": obj["name"], "error": f"{type(exc).__name__}: {exc}",
                        "runs": []}
@@ -418,7 +426,7 @@ def main() -> None:
         clutter(gripper, objects, shared, args.scenes,
                 [int(v) for v in args.clutter_views.split(",")], args.samples,
                 lambda scenes: save("clutter", scenes), args.completion, args.normal_fit,
-                args.first_scene)
+                args.first_scene, args.unheld)
 
 
 if __name__ == "__main__":

@@ -139,6 +139,32 @@ def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
         assert p.approach @ np.array([0, 0, -1.0]) >= np.cos(np.radians(45)) - 1e-6
 
 
+def test_unheld_fallback_returns_grasps_that_fail_only_the_hold_check(gripper, caplog) -> None:
+    # a grip force of 1 mN cannot hold a 7.7 g box (with friction 0.5 two opposed pads need
+    # W / (2 mu) = 75 mN each): "drop" returns nothing, "fallback" the grasps that pass every
+    # other test, with a warning, marked executable false in the file
+    part = box([0.02, 0.016, 0.024])
+    v = view([table_mesh(), part], 0.0)
+    weak = PlanConfig(samples=30, seed=1, grip_force=0.001)
+    assert plan_cell(gripper, [v], CellConfig(plan=weak, unheld="drop")).grasps == []
+    with caplog.at_level("WARNING", logger="isfgrasp.cell_constraints"):
+        plan = plan_cell(gripper, [v], CellConfig(plan=weak))
+    assert plan.grasps and "no grasp passed the hold check" in caplog.text
+    # by the cell's risk, and within a risk those that could hold at some force first
+    key = [(g.placement.risk, not np.isfinite(g.hold_force)) for g in plan.grasps]
+    assert key == sorted(key)
+    for g in plan.grasps:
+        assert g.hold_force > weak.grip_force / weak.hold_safety
+        assert g.executable(weak.min_coverage) and g.placement.ok
+    from isfgrasp.cell import cell_document
+
+    doc = cell_document(plan, gripper, object_path=None, scale=1.0, sources=["view"])
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
+    assert doc["scene"]["unheld"] == "fallback"
+    assert doc["summary"]["executable"] == 0
+    assert not any(e["executable"] for e in doc["grasps"])
+
+
 def test_pregrasp_through_a_neighbour_is_rejected(gripper) -> None:
     target = box([0.02, 0.016, 0.024])
     neighbour = box([0.02, 0.04, 0.06], centre_xy=(0.045, 0.0))

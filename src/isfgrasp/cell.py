@@ -117,6 +117,7 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "completion": (cfg.completion if cfg.complete and plan.table is not None
                        else "none"),
         "normal_fit": cfg.normal_fit,
+        "unheld": cfg.unheld,
         "segments": [{"points": s["points"], "completed_points": s["completed_points"],
                       "mass_kg": float(s["mass_kg"]),
                       "centre_of_mass": [float(x) for x in s["com"]],

@@ -2,8 +2,8 @@
 
 ``plan`` runs here when it is given several files, or any of ``--table``, ``--approach``,
 ``--approach-cone``, ``--camera-pose``, ``--viewpoint``, ``--crop``, ``--unseen``,
-``--pregrasp-distance``, ``--completion``, ``--normal-fit``; otherwise :mod:`isfgrasp.cli`
-plans on one object as before.
+``--pregrasp-distance``, ``--completion``, ``--normal-fit``, ``--unheld``; otherwise
+:mod:`isfgrasp.cli` plans on one object as before.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
 
 CELL_OPTIONS = ("table", "approach", "approach_cone", "camera_pose", "viewpoint", "crop",
-                "unseen", "pregrasp_distance", "completion", "normal_fit")
+                "unseen", "pregrasp_distance", "completion", "normal_fit", "unheld")
 
 
 def accept_negative_numbers(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +61,10 @@ def cell_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--normal-fit", choices=["quadric", "plane"],
                    help="the clouds' normals: of each point's local quadric (quadric, "
                         "default) or of its neighbours' plane (plane)")
+    p.add_argument("--unheld", choices=["fallback", "drop"],
+                   help="when no grasp passes the hold check: return those that pass every "
+                        "other test, marked executable false (fallback, default), or none "
+                        "(drop)")
     p.add_argument("--crop", type=float, nargs=6, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
                    help="workspace box, world frame, metres")
 
@@ -138,6 +142,8 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
         kw["completion"] = args.completion
     if args.normal_fit is not None:
         kw["normal_fit"] = args.normal_fit
+    if args.unheld is not None:
+        kw["unheld"] = args.unheld
     if args.crop is not None:
         kw["crop"] = (tuple(args.crop[:3]), tuple(args.crop[3:]))
     mesh_input = len(files) == 1 and files[0].suffix.lower() in MESH_SUFFIXES and \
@@ -192,7 +198,9 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
               + (f"width {b['width'] * 1e3:.1f} mm" if b.get("width") is not None else
                  f"aperture {b['aperture'] * 1e3:.1f} mm")
               + (", enters unseen space (" + ", ".join(b["unseen_links"]) + ")"
-                 if b["in_unseen"] else ", all in seen free space"))
+                 if b["in_unseen"] else ", all in seen free space")
+              + ("" if b["executable"] else
+                 "; it FAILS the hold check (none passed it; --unheld drop returns none)"))
     else:
         print("no executable grasp: try more --samples, a wider --approach-cone, or a second "
               "view")

@@ -50,6 +50,13 @@ class CellConfig:
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
+    unheld : {"fallback", "drop"}
+        When no grasp passes the hold check (:mod:`isfgrasp.hold`; on one view its far
+        contacts lie on a completed hidden side whose normals can be tens of degrees off):
+        return the grasps that pass every other test, those with a finite holding force
+        first, with a warning, the file marking them ``executable`` false (``fallback``,
+        the default: in MuJoCo about half of them hold, see docs/cell.md), or none
+        (``drop``).
     unseen_tolerance : float, metres
         Depth behind a seen surface still counted as seen (noise, the finger's clearance).
     crop : ((3,), (3,)) or None
@@ -99,6 +106,7 @@ class CellConfig:
     completion: str = "ridge"
     normal_fit: str = "quadric"
     seed_share: float = 0.75
+    unheld: str = "fallback"
 
     def validate(self) -> None:
         self.plan.validate()
@@ -110,6 +118,7 @@ class CellConfig:
             ("path_clearance", 0 <= self.path_clearance <= 0.002),
             ("rank_gap", 0 <= self.rank_gap <= 0.01),
             ("unseen", self.unseen in ("allow", "reject")),
+            ("unheld", self.unheld in ("drop", "fallback")),
             ("unseen_tolerance", self.unseen_tolerance >= 0),
             ("segment_distance", self.segment_distance > 0),
             ("min_segment_points", self.min_segment_points >= 1),

@@ -5,6 +5,7 @@ it, and where the hand enters space no camera saw free; the per-grasp report
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
@@ -23,6 +24,7 @@ from .visibility import SeenSpace
 if TYPE_CHECKING:
     from .gripper import Gripper
 
+logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 
@@ -401,6 +403,17 @@ def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     def tier(gr: Grasp) -> int:
         return 0 if gr.placement is None else gr.placement.risk
 
+    if not ranked and cfg.unheld == "fallback":
+        ranked = rank_grasps(result.samples, min_coverage=pc.min_coverage,
+                             merge_distance=pc.merge_distance,
+                             merge_angle_deg=pc.merge_angle_deg, rank_by=pc.rank_by,
+                             preferred_coverage=pc.preferred_coverage)
+        ranked = sorted(ranked, key=lambda gr: not np.isfinite(gr.hold_force))
+        if ranked:
+            logger.warning("no grasp passed the hold check (grip force %g N, safety %g); "
+                           "returning %d that pass every other test, marked executable "
+                           "false (CellConfig.unheld='fallback'; 'drop' returns none)",
+                           pc.grip_force, pc.hold_safety, len(ranked))
     ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
         ranked = [r for r in ranked if r.placement is None or not r.placement.in_unseen]

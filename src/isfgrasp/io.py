@@ -138,6 +138,11 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
     from . import __version__
     from .settings import config_to_dict
 
+    def held(g: Grasp) -> bool:
+        # the ranked grasps are executable; the cell's CellConfig.unheld="fallback" adds
+        # ones that fail the hold check when none pass it
+        return bool(g.hold_force <= cfg.grip_force / cfg.hold_safety)
+
     return {
         "format": FORMAT,
         "isfgrasp_version": __version__,
@@ -166,9 +171,9 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
                    result.timing["preprocess_s"] + plan_s,
                    "per_collision_free_grasp_s": plan_s / n_free if n_free else None},
         "summary": {"samples": len(result.samples), "collision_free": n_free,
-                    "executable": len(result.grasps),
+                    "executable": sum(held(g) for g in result.grasps),
                     "object_mass_kg": float(result.scene.mass)},
-        "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps),
+        "grasps": [_grasp_entry(i + 1, g, gripper, i < len(result.grasps) and held(g),
                                 result.scene.surface, cfg.coverage_distance)
                    for i, g in enumerate(grasps)],
     }

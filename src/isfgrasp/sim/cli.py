@@ -9,6 +9,7 @@ one line per grasp (progress) and a summary, and writes the JSON report and, wit
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -96,6 +97,9 @@ def add_pick_parser(sub: Any) -> None:
     p.add_argument("--max-attempts", type=int, help="default: twice the number of parts")
     p.add_argument("--planner", choices=["cell", "mesh"], default="cell",
                    help="plan on the camera views (default) or on the true meshes")
+    p.add_argument("--unheld", choices=["drop", "fallback"],
+                   help="when no grasp passes the hold check: try the best of those that "
+                        "pass every other test (fallback, default) or plan none (drop)")
     p.add_argument("-o", "--output", type=Path, default=Path("pick.json"))
     p.add_argument("--image", type=Path, help="also write a PNG, one panel per attempt")
 
@@ -123,6 +127,8 @@ def pick_command(args: argparse.Namespace) -> int:
     cfg = PickConfig(views=args.views, max_attempts=args.max_attempts)
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
                       table=(0.0, 0.0, 1.0, 0.0))
+    if args.unheld is not None:
+        cell = dataclasses.replace(cell, unheld=args.unheld)
     report = pick(list(zip(args.parts, scales, strict=True)), args.gripper, views=args.views,
                   seed=args.seed, planner=args.planner, config=cfg, cell_config=cell,
                   progress=line)

@@ -32,12 +32,13 @@ from .._drawing import (
     style_axes,
 )
 from ..errors import InputError
+from .pick import ABOVE_TABLE
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from ..gripper import Gripper
-    from .pick import ABOVE_TABLE, PickAttempt, PickReport
+    from .pick import PickAttempt, PickReport
 
 __all__ = ["render_pick", "pick_figure"]
 
