@@ -46,7 +46,8 @@ class CellConfig:
     rank_gap : float, metres
         Ranking: an approach whose open hand passes closer than this to a seen or completed
         point (the grasp pose included) counts as one more risk (see
-        :attr:`Placement.risk`); it is not rejected.
+        :attr:`Placement.risk`); it is not rejected. 2.5 mm: about the completed hidden
+        side's error (one view: median 1.5 mm, docs/cell.md); 1 mm before.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -94,7 +95,7 @@ class CellConfig:
     open_margin: float = 0.01
     path_step: float = 0.0025
     path_clearance: float = 0.0
-    rank_gap: float = 0.001
+    rank_gap: float = 0.0025
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None

@@ -62,7 +62,7 @@ class Placement:
     def risk(self) -> int:
         """The cell's ranking tier (0-4, fewest first): :attr:`unseen_risk`, plus one when
         the open hand's approach passes within ``rank_gap`` of a seen or completed point
-        (``path_gap``: noise and a completion's error are about that size)."""
+        (``path_gap``: a completion's error is about that size)."""
         return self.unseen_risk + int(self.path_gap < self.rank_gap)
 
     def to_json(self, gripper: Gripper) -> dict[str, Any]:
