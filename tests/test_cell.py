@@ -109,15 +109,17 @@ def test_finger_in_the_shadow_of_a_box_is_unseen(gripper) -> None:
 
 def test_grasps_resting_least_on_unseen_space_rank_first(gripper) -> None:
     """Two cameras on opposite sides of a box: some grasps have all three of contacts,
-    approach and closed hand in seen space, others not; the ranking puts fewer unseen
-    ones first."""
+    approach and closed hand in seen space, others not; the ranking puts fewer risks (those
+    and a close pass on the approach) first."""
     part = box([0.02, 0.016, 0.024])
     views = [view([table_mesh(), part], az) for az in (0.0, 180.0)]
     plan = plan_cell(gripper, views, CellConfig(plan=PlanConfig(samples=30, seed=1)))
-    risk = [g.placement.unseen_risk for g in plan.grasps]
-    assert len(set(risk)) >= 2 and risk == sorted(risk)
+    unseen = [g.placement.unseen_risk for g in plan.grasps]
+    risk = [g.placement.risk for g in plan.grasps]
+    assert len(set(unseen)) >= 2 and risk == sorted(risk)
     for g in plan.grasps:
         p = g.placement
+        assert p.risk == p.unseen_risk + (p.path_gap < p.rank_gap)
         assert p.unseen_risk == ((not p.contact_seen.all()) + (p.path_unseen_depth > 0)
                                  + bool(p.unseen_links))
         assert p.in_unseen == (p.path_unseen_depth > 0 or bool(p.unseen_links))
