@@ -87,7 +87,7 @@ def main() -> None:
                          "scene_cpu_s": t["preprocess_cpu_s"] - t["observe_cpu_s"],
                          "plan_cpu_s": t["plan_cpu_s"], "plan_wall_s": t["plan_s"],
                          "total_cpu_s": t["preprocess_cpu_s"] + t["plan_cpu_s"],
-                         "executable": len(plan.grasps)})
+                         "executable": len(plan.executable)})
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         med.update(object=o["name"], points=len(view.points))
         rows.append(med)

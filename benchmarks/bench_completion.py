@@ -60,7 +60,7 @@ def one(gripper: Any, name: str, mesh: Any, samples: int) -> dict[str, Any]:
             t0 = time.process_time()
             try:
                 plan = plan_cell(gripper, views, cfg)
-                got = {"grasps": len(plan.grasps),
+                got = {"grasps": len(plan.executable),
                        "completed": sum(s["completed_points"] for s in plan.segments)}
             except Exception as exc:  # a planner error is a result here
                 got = {"grasps": 0, "error": f"{type(exc).__name__}: {exc}"}
@@ -68,7 +68,7 @@ def one(gripper: Any, name: str, mesh: Any, samples: int) -> dict[str, Any]:
             row[f"{label} / {m}"] = got
     cfg = CellConfig(plan=PlanConfig(samples=samples, seed=0), table=table)
     row["mesh"] = {"grasps": len(plan_on_table(gripper, object_from_mesh(posed), table,
-                                               cfg).grasps)}
+                                               cfg).executable)}
     return row
 
 

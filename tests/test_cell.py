@@ -152,6 +152,7 @@ def test_unheld_fallback_returns_grasps_that_fail_only_the_hold_check(gripper, c
     with caplog.at_level("WARNING", logger="isfgrasp.cell_constraints"):
         plan = plan_cell(gripper, [v], CellConfig(plan=weak))
     assert plan.grasps and "no grasp passed the hold check" in caplog.text
+    assert plan.executable == []
     # by the cell's risk, and within a risk those that could hold at some force first
     key = [(g.placement.risk, not np.isfinite(g.hold_force)) for g in plan.grasps]
     assert key == sorted(key)

@@ -397,7 +397,7 @@ def plan_antipodal(gripper: Gripper, obj: ObjectData | Scene,
     ranked = rank_grasps(records, min_coverage=pcfg.min_coverage,
                          merge_distance=pcfg.merge_distance,
                          merge_angle_deg=pcfg.merge_angle_deg,
-                         max_hold_force=pcfg.grip_force / pcfg.hold_safety,
+                         max_hold_force=pcfg.max_hold_force,
                          rank_by=pcfg.rank_by, preferred_coverage=pcfg.preferred_coverage)
     plan_s = time.perf_counter() - t0
     log.info("antipodal: %d pairs from %d draws, %d collision-free, %d executable after "

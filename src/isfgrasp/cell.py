@@ -85,6 +85,13 @@ class CellPlan:
     def grasps(self) -> list[Grasp]:
         return self.result.grasps
 
+    @property
+    def executable(self) -> list[Grasp]:
+        """The ranked grasps that pass the hold check: all of them, unless none did and
+        ``CellConfig.unheld="fallback"`` returned the others."""
+        limit = self.config.plan.max_hold_force
+        return [g for g in self.result.grasps if g.hold_force <= limit]
+
 
 def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | None],
                   builtin: str | None = None, include_colliding: bool = False,

@@ -291,7 +291,7 @@ class CellConstraints:
         path_unseen = 0.0
         candidate = replace(grasp, hold_force=hold)
         if reason is None and candidate.executable(pc.min_coverage,
-                                                   max_hold_force=pc.grip_force / pc.hold_safety):
+                                                   max_hold_force=pc.max_hold_force):
             unseen_depth, unseen_links = self._unseen(scene, T, q)
             reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
         else:
@@ -397,7 +397,7 @@ def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     pc = cfg.plan
     ranked = rank_grasps(result.samples, min_coverage=pc.min_coverage,
                          merge_distance=pc.merge_distance, merge_angle_deg=pc.merge_angle_deg,
-                         max_hold_force=pc.grip_force / pc.hold_safety, rank_by=pc.rank_by,
+                         max_hold_force=pc.max_hold_force, rank_by=pc.rank_by,
                          preferred_coverage=pc.preferred_coverage)
 
     def tier(gr: Grasp) -> int:

@@ -141,7 +141,7 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
     def held(g: Grasp) -> bool:
         # the ranked grasps are executable; the cell's CellConfig.unheld="fallback" adds
         # ones that fail the hold check when none pass it
-        return bool(g.hold_force <= cfg.grip_force / cfg.hold_safety)
+        return bool(g.hold_force <= cfg.max_hold_force)
 
     return {
         "format": FORMAT,

@@ -154,6 +154,12 @@ class PlanConfig:
     refit: bool = False
     seed_starts: float = 0.0
 
+    @property
+    def max_hold_force(self) -> float:
+        """The most grip force per finger an executable grasp may need to hold the
+        object's weight in every direction: ``grip_force / hold_safety`` (N)."""
+        return self.grip_force / self.hold_safety
+
     def validate(self) -> None:
         """Raise :class:`InputError` naming the first field of the wrong type or out of its
         range (ranges: :data:`isfgrasp.settings.PLAN_FIELDS`)."""
@@ -554,7 +560,7 @@ class Planner:
         ranked = rank_grasps(records, min_coverage=cfg.min_coverage,
                              merge_distance=cfg.merge_distance,
                              merge_angle_deg=cfg.merge_angle_deg,
-                             max_hold_force=cfg.grip_force / cfg.hold_safety, rank_by=cfg.rank_by,
+                             max_hold_force=cfg.max_hold_force, rank_by=cfg.rank_by,
                              preferred_coverage=cfg.preferred_coverage)
         plan_s = time.perf_counter() - t0
         log.info("planned %d samples in %.3f s: %d collision-free, %d executable after merging",
@@ -567,7 +573,7 @@ def _evaluation_key(g: Grasp, cfg: PlanConfig) -> tuple[bool, bool, bool, float]
     """Order of two evaluations of one sample, least first: executable, then
     collision-free, then covering ``preferred_coverage`` with every finger, then lower
     contact score."""
-    return (not g.executable(cfg.min_coverage, max_hold_force=cfg.grip_force / cfg.hold_safety),
+    return (not g.executable(cfg.min_coverage, max_hold_force=cfg.max_hold_force),
             not g.collision_free,
             not bool(np.all(g.coverage >= cfg.preferred_coverage)), g.contact_score)
 

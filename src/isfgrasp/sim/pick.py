@@ -318,8 +318,7 @@ def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellC
         "approach": [float(x) for x in pl.approach], "segment": int(pl.segment),
         "hold_force_n": float(best.hold_force) if math.isfinite(best.hold_force) else None,
         "in_unseen": bool(pl.in_unseen),
-        "hold_checked": bool(best.hold_force
-                             <= cell_config.plan.grip_force / cell_config.plan.hold_safety),
+        "hold_checked": bool(best.hold_force <= cell_config.plan.max_hold_force),
     }
     return (ExecGrasp(best.gripper2object, np.asarray(best.joints, dtype=np.float64),
                       pl.pregrasp, pl.open_joints), record, cloud, seconds, None)
