@@ -395,28 +395,26 @@ class CellConstraints:
 
 def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     pc = cfg.plan
-    ranked = rank_grasps(result.samples, min_coverage=pc.min_coverage,
-                         merge_distance=pc.merge_distance, merge_angle_deg=pc.merge_angle_deg,
-                         max_hold_force=pc.max_hold_force, rank_by=pc.rank_by,
-                         preferred_coverage=pc.preferred_coverage)
+
+    def ranked_under(max_hold_force: float) -> list[Grasp]:
+        return rank_grasps(result.samples, min_coverage=pc.min_coverage,
+                           merge_distance=pc.merge_distance,
+                           merge_angle_deg=pc.merge_angle_deg, max_hold_force=max_hold_force,
+                           rank_by=pc.rank_by, preferred_coverage=pc.preferred_coverage)
 
     def tier(gr: Grasp) -> int:
         return 0 if gr.placement is None else gr.placement.risk
 
-    if not ranked and cfg.unheld == "fallback":
-        ranked = rank_grasps(result.samples, min_coverage=pc.min_coverage,
-                             merge_distance=pc.merge_distance,
-                             merge_angle_deg=pc.merge_angle_deg, rank_by=pc.rank_by,
-                             preferred_coverage=pc.preferred_coverage)
-        ranked = sorted(ranked, key=lambda gr: not np.isfinite(gr.hold_force))
-        if ranked:
-            logger.warning("no grasp passed the hold check (grip force %g N, safety %g); "
-                           "returning %d that pass every other test, marked executable "
-                           "false (CellConfig.unheld='fallback'; 'drop' returns none)",
-                           pc.grip_force, pc.hold_safety, len(ranked))
+    ranked = ranked_under(pc.max_hold_force)
+    fallback = not ranked and cfg.unheld == "fallback"
+    if fallback:
+        ranked = sorted(ranked_under(float("inf")), key=lambda gr: not np.isfinite(gr.hold_force))
     ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
         ranked = [r for r in ranked if r.placement is None or not r.placement.in_unseen]
+    if fallback and ranked:
+        logger.warning("no grasp passed the hold check (grip force %g N, safety %g); "
+                       "returning %d that pass every other test, marked executable "
+                       "false (CellConfig.unheld='fallback'; 'drop' returns none)",
+                       pc.grip_force, pc.hold_safety, len(ranked))
     return ranked
-
-

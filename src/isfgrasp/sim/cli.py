@@ -97,7 +97,7 @@ def add_pick_parser(sub: Any) -> None:
     p.add_argument("--max-attempts", type=int, help="default: twice the number of parts")
     p.add_argument("--planner", choices=["cell", "mesh"], default="cell",
                    help="plan on the camera views (default) or on the true meshes")
-    p.add_argument("--unheld", choices=["drop", "fallback"],
+    p.add_argument("--unheld", choices=["fallback", "drop"],
                    help="when no grasp passes the hold check: try the best of those that "
                         "pass every other test (fallback, default) or plan none (drop)")
     p.add_argument("-o", "--output", type=Path, default=Path("pick.json"))
