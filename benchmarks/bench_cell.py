@@ -41,6 +41,7 @@ import platform
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -126,9 +127,9 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
 
 def plan_all(gripper: Any, mesh: Any, P: np.ndarray, azimuths: list[float], cfg: Any
              ) -> tuple[list[dict[str, Any]], list[ExecGrasp | None], Any]:
-    seed = cfg.plan.seed
     """The part at ``P``: one and two views per azimuth planned with plan_cell, and the
     whole mesh with plan_on_table; ``(run infos, top grasps or None, posed mesh)``."""
+    seed = cfg.plan.seed
     posed = mesh.copy()
     posed.apply_transform(P)
     runs: list[dict[str, Any]] = []
@@ -168,8 +169,9 @@ def execution_model(gripper: Any, sim_mesh: Any,
 
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
-           samples: int, completion: str = "ridge", normal_fit: str = "quadric",
-           seed: int = 0, unheld: str = "fallback") -> dict[str, Any]:
+           cfg: CellConfig) -> dict[str, Any]:
+    """One shared part settled on the table, seen and planned with ``cfg`` (its planner
+    seed seeds the views too), each top grasp executed."""
     mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
     assert mesh is not None, obj["file"]
     sim_mesh, dev_mm = sim_geometry(mesh)
@@ -184,9 +186,6 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     P = whole.part_pose(0)
     settle_mm, settle_deg = pose_change(P0, P)
     settle_wall = time.perf_counter() - t0
-    cfg = CellConfig(plan=PlanConfig(samples=samples, seed=seed), table=(0.0, 0.0, 1.0, 0.0),
-                     completion=completion, normal_fit=normal_fit,
-                     unheld=unheld)
     runs, grasps, posed = plan_all(gripper, mesh, P, azimuths, cfg)
     # one model per part: exact near every top grasp (object frame). A part at rest in the
     # coarse whole-part model need not be at rest in this one (a toy car rolls 1.7 mm on
@@ -244,9 +243,10 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], samples: int, save: Any, completion: str = "ridge",
-            normal_fit: str = "quadric", first: int = 0, unheld: str = "fallback"
+            views: list[int], cfg: CellConfig, save: Any, first: int = 0
             ) -> list[dict[str, Any]]:
+    """Scenes ``first`` .. ``scenes - 1`` picked with ``cfg``, scene ``k`` planning with
+    seed ``k``."""
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
@@ -258,11 +258,7 @@ def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: i
         for v in views:
             t0 = time.perf_counter()
             report = pick(parts, gripper, views=v, seed=s,
-                          cell_config=CellConfig(plan=PlanConfig(samples=samples, seed=s),
-                                                 table=(0.0, 0.0, 1.0, 0.0),
-                                                 completion=completion,
-                                                 normal_fit=normal_fit,
-                                                 unheld=unheld))
+                          cell_config=replace(cfg, plan=replace(cfg.plan, seed=s)))
             doc = pick_dict(report)
             doc["scene"] = s
             doc["views"] = v
@@ -373,7 +369,7 @@ def main() -> None:
     ap.add_argument("--normal-fit", default="quadric", choices=["quadric", "plane"])
     ap.add_argument("--unheld", default="fallback", choices=["fallback", "drop"],
                     help="CellConfig.unheld: with no grasp that passes the hold check, "
-                         "return none or those that fail it")
+                         "return those that fail only it (fallback) or none (drop)")
     ap.add_argument("--seed", type=int, default=0,
                     help="single parts: the views' noise and the planner's seed")
     ap.add_argument("--skip-single", action="store_true")
@@ -386,6 +382,9 @@ def main() -> None:
         wanted = set(args.objects.split(","))
         objects = [o for o in objects if o["name"] in wanted]
     gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
+    cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
+                      table=(0.0, 0.0, 1.0, 0.0), completion=args.completion,
+                      normal_fit=args.normal_fit, unheld=args.unheld)
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
@@ -414,8 +413,7 @@ def main() -> None:
     if not args.skip_single:
         for obj in objects:
             try:
-                row = single(gripper, obj, shared, azimuths, args.samples, args.completion,
-                             args.normal_fit, args.seed, args.unheld)
+                row = single(gripper, obj, shared, azimuths, cell)
             except Exception as exc:  # one object must not stop the benchmark
                 row = {"object": obj["name"], "error": f"{type(exc).__name__}: {exc}",
                        "runs": []}
@@ -424,9 +422,8 @@ def main() -> None:
             save("single", rows)
     if not args.skip_clutter:
         clutter(gripper, objects, shared, args.scenes,
-                [int(v) for v in args.clutter_views.split(",")], args.samples,
-                lambda scenes: save("clutter", scenes), args.completion, args.normal_fit,
-                args.first_scene, args.unheld)
+                [int(v) for v in args.clutter_views.split(",")], cell,
+                lambda scenes: save("clutter", scenes), args.first_scene)
 
 
 if __name__ == "__main__":
