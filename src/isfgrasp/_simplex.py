@@ -20,13 +20,18 @@ OPTIMAL, INFEASIBLE, UNBOUNDED, ITERATIONS = 0, 1, 2, 3
 
 @numba.njit(cache=True)
 def _pivot(T, r, j):  # type: ignore[no-untyped-def]
+    """Divide row ``r`` by ``T[r, j]`` and subtract ``T[i, j]`` times it from every other
+    row, element by element in place (no temporary row)."""
     piv = T[r, j]
-    T[r, :] /= piv
+    n = T.shape[1]
+    for k in range(n):
+        T[r, k] /= piv
     for i in range(T.shape[0]):
         if i != r:
             f = T[i, j]
             if f != 0.0:
-                T[i, :] -= f * T[r, :]
+                for k in range(n):
+                    T[i, k] -= f * T[r, k]
 
 
 @numba.njit(cache=True)
