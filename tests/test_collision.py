@@ -216,3 +216,19 @@ def test_palm_grid_sign_beside_an_edge(groove_y10) -> None:
     assert len(inside) == 0, (f"{len(inside)} of 200 read inside, e.g. {pts[inside[0]]} "
                               f"(truth {beyond[inside[0]]:.5f} m outside) reads "
                               f"{read[inside[0]]:.5f} m")
+
+
+def test_surface_near_matches_the_kd_tree() -> None:
+    """``SurfaceDistance.near`` (buckets) answers ``distance <= d`` as the k-d tree does,
+    on points near the samples, far from them and outside their box."""
+    from isfgrasp.quality import SurfaceDistance
+
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        n = int(rng.integers(1, 2000))
+        pts = rng.normal(size=(n, 3)) * 0.02
+        surface = SurfaceDistance(pts)
+        d = float(rng.uniform(2e-4, 5e-3))
+        q = rng.normal(size=(1500, 3)) * 0.03
+        q[:500] = pts[rng.integers(0, n, 500)] + rng.normal(size=(500, 3)) * d
+        assert np.array_equal(surface.near(q, d), surface(q) <= d)

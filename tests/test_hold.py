@@ -162,3 +162,29 @@ def test_mass_properties_of_a_box() -> None:
     inside_out.invert()
     assert mass_properties(inside_out, 1000.0)[0] == pytest.approx(m)
     assert mass_properties(box, 1000.0, mass=0.5)[0] == 0.5
+
+
+def test_thin_and_cross_match_the_loop_and_numpy() -> None:
+    """``_thin`` (one distance matrix) picks the points of the farthest-point loop it
+    replaced; ``_cross`` gives ``np.cross``'s bits."""
+    from isfgrasp.hold import _cross, _thin
+
+    def loop(points: np.ndarray, k: int) -> np.ndarray:
+        if len(points) <= k:
+            return np.arange(len(points))
+        chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
+        d = np.linalg.norm(points - points[chosen[0]], axis=1)
+        for _ in range(k - 1):
+            j = int(np.argmax(d))
+            chosen.append(j)
+            d = np.minimum(d, np.linalg.norm(points - points[j], axis=1))
+        return np.array(chosen)
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n = int(rng.integers(1, 120))
+        pts = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-4, 0)
+        k = int(rng.integers(1, 15))
+        assert np.array_equal(_thin(pts, k), loop(pts, k))
+        e = rng.normal(size=(n, 6, 3))
+        assert np.array_equal(_cross(pts[:, None, :], e), np.cross(pts[:, None, :], e))

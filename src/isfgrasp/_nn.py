@@ -167,3 +167,78 @@ def grid_query(origin, cell, shape, start, index, cdist, samples, pts, out_idx, 
                            pts[n, 1], pts[n, 2])
         out_idx[n] = b
         out_dist[n] = np.sqrt(d)
+
+
+
+@dataclass(frozen=True, eq=False)
+class Buckets:
+    """Points bucketed by cubic cells of edge ``cell``: ``keys`` the sorted flat indices
+    (over ``shape``, corner ``origin``) of the occupied cells, the points of occupied cell
+    ``keys[c]`` are ``points[order[start[c]:start[c + 1]]]``; the cells reach at least one
+    cell beyond the points on every side."""
+
+    origin: Array
+    cell: float
+    shape: NDArray[np.int64]
+    keys: NDArray[np.int64]
+    start: NDArray[np.int64]
+    order: NDArray[np.int64]
+
+    def within(self, points: Array, samples: Array, distance: float) -> NDArray[np.bool_]:
+        """Whether each of ``points`` (n, 3) lies within ``distance`` (at most ``cell``)
+        of one of ``samples``, the points bucketed."""
+        p = np.ascontiguousarray(points, dtype=np.float64)
+        out = np.empty(len(p), dtype=np.bool_)
+        within_any(self.origin, self.cell, self.shape, self.keys, self.start, self.order,
+                   samples, p, float(distance), out)
+        return out
+
+
+def build_buckets(samples: Array, cell: float) -> Buckets:
+    """:class:`Buckets` of ``samples`` (m, 3) with cells of edge ``cell``."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    origin = samples.min(axis=0) - cell
+    ijk = np.floor((samples - origin) / cell).astype(np.int64)
+    shape = ijk.max(axis=0) + 2
+    key = (ijk[:, 0] * shape[1] + ijk[:, 1]) * shape[2] + ijk[:, 2]
+    order = np.argsort(key, kind="stable")
+    keys, counts = np.unique(key[order], return_counts=True)
+    start = np.zeros(len(keys) + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    return Buckets(origin, float(cell), shape, keys.astype(np.int64), start, order)
+
+
+@numba.njit(cache=True)
+def within_any(origin, cell, shape, keys, start, order, samples, pts, distance, out):  # type: ignore[no-untyped-def]
+    """``out[n]``: some sample lies within ``distance`` (<= ``cell``) of ``pts[n]``, i.e. in
+    the 27 cells around it; distances as ``sqrt(dx^2 + dy^2 + dz^2)``, like a k-d tree's."""
+    for n in range(pts.shape[0]):
+        x = pts[n, 0]
+        y = pts[n, 1]
+        z = pts[n, 2]
+        fi = np.floor((x - origin[0]) / cell)
+        fj = np.floor((y - origin[1]) / cell)
+        fk = np.floor((z - origin[2]) / cell)
+        found = False
+        if -1 <= fi <= shape[0] and -1 <= fj <= shape[1] and -1 <= fk <= shape[2]:
+            i0 = int(fi)
+            j0 = int(fj)
+            k0 = int(fk)
+            for i in range(max(i0 - 1, 0), min(i0 + 2, shape[0])):
+                for j in range(max(j0 - 1, 0), min(j0 + 2, shape[1])):
+                    base = (i * shape[1] + j) * shape[2]
+                    lo = np.searchsorted(keys, base + max(k0 - 1, 0))
+                    hi = np.searchsorted(keys, base + min(k0 + 2, shape[2]))
+                    for s in range(start[lo], start[hi]):
+                        q = order[s]
+                        dx = samples[q, 0] - x
+                        dy = samples[q, 1] - y
+                        dz = samples[q, 2] - z
+                        if np.sqrt(dx * dx + dy * dy + dz * dz) <= distance:
+                            found = True
+                            break
+                    if found:
+                        break
+                if found:
+                    break
+        out[n] = found

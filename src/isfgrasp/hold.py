@@ -83,11 +83,19 @@ class Contacts:
     drive: Array
 
 
+def _cross(a: Array, b: Array) -> Array:
+    """``np.cross(a, b)`` of broadcasting ``(..., 3)`` arrays, component by component with
+    the same products and differences (so the same bits), without its axis handling."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _tangents(n: Array) -> tuple[Array, Array]:
     a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
-    t1 = np.cross(n, a)
+    t1 = _cross(n, a)
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    return t1, np.cross(n, t1)
+    return t1, _cross(n, t1)
 
 
 def _thin(points: Array, k: int) -> NDArray[np.int64]:
@@ -95,12 +103,14 @@ def _thin(points: Array, k: int) -> NDArray[np.int64]:
     one nearest the centroid), so that a patch keeps its extent."""
     if len(points) <= k:
         return np.arange(len(points))
+    # row j: the distances of all points from point j (contact sets are small)
+    dist = np.linalg.norm(points[None, :, :] - points[:, None, :], axis=2)
     chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
-    d = np.linalg.norm(points - points[chosen[0]], axis=1)
+    d = dist[chosen[0]]
     for _ in range(k - 1):
         j = int(np.argmax(d))
         chosen.append(j)
-        d = np.minimum(d, np.linalg.norm(points - points[j], axis=1))
+        d = np.minimum(d, dist[j])
     return np.array(chosen)
 
 
@@ -129,7 +139,7 @@ def _edge_wrenches(contacts: Contacts, com: Array, friction: float, edges: int,
     e = (inward[:, None, :] + friction * (np.cos(ang)[None, :, None] * t1[:, None, :]
                                           + np.sin(ang)[None, :, None] * t2[:, None, :]))
     length = max(float(np.max(np.linalg.norm(P, axis=1))), 1e-3)
-    torque = np.cross(P[:, None, :], e) / length
+    torque = _cross(P[:, None, :], e) / length
     W = np.concatenate([e, torque], axis=2).reshape(-1, 6).T
     rows = np.flatnonzero(np.asarray(contacts.drive) > 0)
     G = np.einsum("mex,mxk->kme", e, V).reshape(V.shape[2], -1)[rows]

@@ -23,6 +23,7 @@ from .collision import Collider
 from .frames import transform_points
 
 if TYPE_CHECKING:
+    from ._nn import Buckets
     from .fitting import FingerSet, ObjectIndex
     from .gripper import Gripper
 
@@ -142,12 +143,25 @@ class SurfaceDistance:
 
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self._tree = cKDTree(self.points)
+        self._buckets: dict[float, Buckets] = {}
 
     def __call__(self, points: Array, upper: float = np.inf) -> Array:
         """Distances of ``points`` (n, 3); those beyond ``upper`` come back as inf."""
         d, _ = self._tree.query(np.ascontiguousarray(points, dtype=np.float64), workers=1,
                                 distance_upper_bound=upper)
         return np.asarray(d, dtype=np.float64)
+
+    def near(self, points: Array, distance: float) -> NDArray[np.bool_]:
+        """Whether each of ``points`` (n, 3) lies within ``distance`` of the surface points:
+        ``self(points) <= distance``, from buckets of the points (:mod:`isfgrasp._nn`)
+        with cells a hair wider than ``distance``, built on the first call with it."""
+        buckets = self._buckets.get(distance)
+        if buckets is None:
+            from ._nn import build_buckets
+
+            buckets = build_buckets(self.points, distance * (1.0 + 1e-9))
+            self._buckets[distance] = buckets
+        return buckets.within(points, self.points, distance)
 
     def within(self, centre: Array, radius: float) -> NDArray[np.int64]:
         """Indices of the points within ``radius`` of ``centre``."""
@@ -166,7 +180,7 @@ def contact_summary(surface: SurfaceDistance, gripper: Gripper, gripper2object: 
     cov, normals = [], []
     posed = gripper.finger_points(q)
     world = [transform_points(gripper2object, pts) for pts, _ in posed]
-    near = surface(np.concatenate(world), upper=distance * 1.0001) <= distance  # one query
+    near = surface.near(np.concatenate(world), distance)  # one query
     ends = np.cumsum([len(w) for w in world])
     for (_, nrm), on in zip(posed, np.split(near, ends[:-1]), strict=True):
         cov.append(float(np.mean(on)))
