@@ -165,8 +165,8 @@ def test_mass_properties_of_a_box() -> None:
 
 
 def test_thin_and_cross_match_the_loop_and_numpy() -> None:
-    """``_thin`` (one distance matrix) picks the points of the farthest-point loop it
-    replaced; ``_cross`` gives ``np.cross``'s bits."""
+    """``_thin`` (its own row norms) picks the points of the loop with
+    ``np.linalg.norm``; ``_cross`` gives ``np.cross``'s bits."""
     from isfgrasp.hold import _cross, _thin
 
     def loop(points: np.ndarray, k: int) -> np.ndarray:

@@ -103,15 +103,19 @@ def _thin(points: Array, k: int) -> NDArray[np.int64]:
     one nearest the centroid), so that a patch keeps its extent."""
     if len(points) <= k:
         return np.arange(len(points))
-    # row j: the distances of all points from point j (contact sets are small)
-    dist = np.linalg.norm(points[None, :, :] - points[:, None, :], axis=2)
-    chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
-    d = dist[chosen[0]]
+    chosen = [int(np.argmin(_row_norms(points - points.mean(axis=0))))]
+    d = _row_norms(points - points[chosen[0]])
     for _ in range(k - 1):
         j = int(np.argmax(d))
         chosen.append(j)
-        d = np.minimum(d, dist[j])
+        d = np.minimum(d, _row_norms(points - points[j]))
     return np.array(chosen)
+
+
+def _row_norms(v: Array) -> Array:
+    """``np.linalg.norm(v, axis=1)`` of a real ``(n, 3)`` array, computed as it does
+    (square root of the summed squares) without its argument handling."""
+    return np.sqrt(np.add.reduce(v * v, axis=1))
 
 
 def _edge_wrenches(contacts: Contacts, com: Array, friction: float, edges: int,
