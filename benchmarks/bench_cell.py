@@ -27,8 +27,9 @@ Writes ``benchmarks/results/cell.md`` and ``cell.json`` with the machine's load.
 Usage: ``python benchmarks/bench_cell.py [--shared ../shared] [--objects bunny,dragon]
 [--azimuths 0,90] [--samples 60] [--scenes 3] [--first-scene 0] [--skip-single]
 [--skip-clutter] [--clutter-views 1,2] [--completion ridge|mirror|both]
-[--normal-fit quadric|plane] [--seed 0] [--out DIR]``; ``--seed`` seeds the single parts'
-views and planner (clutter scene ``k`` seeds its drop, views and planner with ``k``).
+[--normal-fit quadric|plane] [--seed 0] [--retry-distance 0.005] [--out DIR]``;
+``--seed`` seeds the single parts' views and planner (clutter scene ``k`` seeds its drop,
+views and planner with ``k``).
 """
 
 from __future__ import annotations
@@ -243,10 +244,10 @@ def _rate(rows: list[dict[str, Any]], mode: str) -> tuple[int, int]:
 
 
 def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: int,
-            views: list[int], cfg: CellConfig, save: Any, first: int = 0
-            ) -> list[dict[str, Any]]:
-    """Scenes ``first`` .. ``scenes - 1`` picked with ``cfg``, scene ``k`` planning with
-    seed ``k``."""
+            views: list[int], cfg: CellConfig, save: Any, first: int = 0,
+            retry_distance: float = PickConfig.retry_distance) -> list[dict[str, Any]]:
+    """Scenes ``first`` .. ``scenes - 1`` picked with ``cfg`` (and ``retry_distance``),
+    scene ``k`` planning with seed ``k``."""
     rng = np.random.default_rng(0)
     out = []
     for s in range(scenes):
@@ -258,6 +259,7 @@ def clutter(gripper: Any, objects: list[dict[str, Any]], shared: Path, scenes: i
         for v in views:
             t0 = time.perf_counter()
             report = pick(parts, gripper, views=v, seed=s,
+                          config=PickConfig(retry_distance=retry_distance),
                           cell_config=replace(cfg, plan=replace(cfg.plan, seed=s)))
             doc = pick_dict(report)
             doc["scene"] = s
@@ -372,6 +374,8 @@ def main() -> None:
                          "return those that fail only it (fallback) or none (drop)")
     ap.add_argument("--seed", type=int, default=0,
                     help="single parts: the views' noise and the planner's seed")
+    ap.add_argument("--retry-distance", type=float, default=PickConfig.retry_distance,
+                    help="clutter: PickConfig.retry_distance (0: a miss may be repeated)")
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")
@@ -390,7 +394,7 @@ def main() -> None:
                             "load_start": _load(), "samples": args.samples,
                             "azimuths": azimuths, "completion": args.completion,
                             "normal_fit": args.normal_fit, "seed": args.seed,
-                            "unheld": args.unheld,
+                            "unheld": args.unheld, "retry_distance_m": args.retry_distance,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
@@ -423,7 +427,7 @@ def main() -> None:
     if not args.skip_clutter:
         clutter(gripper, objects, shared, args.scenes,
                 [int(v) for v in args.clutter_views.split(",")], cell,
-                lambda scenes: save("clutter", scenes), args.first_scene)
+                lambda scenes: save("clutter", scenes), args.first_scene, args.retry_distance)
 
 
 if __name__ == "__main__":

@@ -366,6 +366,51 @@ def test_ridge_completion_puts_the_far_side_of_a_lying_cylinder_on_it() -> None:
     assert np.mean(d < 0.002) > 0.5
 
 
+def test_ridge_completion_keeps_the_far_side_out_of_the_part() -> None:
+    """The ridge is the top of the parabola fitted to the cross-section's crest, not the
+    middle of the seen part of it (the far slope is seen at a grazing angle and thinned):
+    95 % of the completed far side of the lying cylinder lies less than 1 mm inside it."""
+    r = 0.010
+    ob = observe([view([_lying_cylinder(r), table_mesh()], 90.0, size=(640, 480))],
+                 CellConfig(table=TABLE, completion="ridge"))
+    done = ob.points[~ob.observed]
+    signed = np.hypot(done[:, 1], done[:, 2] - r) - r  # < 0 inside
+    assert len(done) > 200
+    assert np.percentile(signed, 5) > -0.001
+
+
+def test_parabola_vertex_finds_the_top_of_a_circle_from_a_one_sided_window() -> None:
+    """The top of a circle's cap (R 10 mm, centre at t = 2 mm) from points 6 mm to one
+    side and 7 mm to the other: within 0.05 mm (the cap is nearly a parabola); a valley,
+    a line and too few points give NaN."""
+    from isfgrasp.tabletop import _parabola_vertex
+
+    t = np.linspace(-0.004, 0.009, 40)
+    cap = np.sqrt(0.010 ** 2 - (t - 0.002) ** 2)
+    rows = np.stack([t, t, t, t])
+    h = np.stack([cap, -cap, 0.3 * t, cap])
+    mask = np.ones(rows.shape, dtype=bool)
+    mask[3, 5:] = False  # five points
+    v = np.array([_parabola_vertex(rows[i:i + 1], h[i], mask[i:i + 1])[0] for i in range(4)])
+    assert abs(v[0] - 0.002) < 5e-5
+    assert np.all(np.isnan(v[1:]))
+
+
+def test_completion_adds_nothing_inside_a_part_two_cameras_see() -> None:
+    """Two cameras on either side of the lying cylinder see all of it above the table:
+    a reflection that faces a camera and lies behind what that camera saw would be a
+    surface the camera had to see, so it is inside the part and is not kept (nothing
+    completed lies more than 1.5 mm inside)."""
+    r = 0.010
+    cyl = _lying_cylinder(r)
+    for azimuths in ((90.0, 270.0), (30.0, 210.0)):
+        ob = observe([view([cyl, table_mesh()], a, size=(640, 480)) for a in azimuths],
+                     CellConfig(table=TABLE, completion="ridge"))
+        done = ob.points[~ob.observed]
+        signed = np.hypot(done[:, 1], done[:, 2] - r) - r
+        assert np.all(signed > -0.0015), (azimuths, np.sort(signed)[:5])
+
+
 def test_ridge_completion_adds_no_wall_inside_a_part_seen_end_on() -> None:
     """Seen along its axis the cylinder's top runs beyond the 4 cm window: that
     cross-section has no middle, and the end cap is not reflected into the part (what is

@@ -342,6 +342,38 @@ def test_a_small_pick_run(flat: Gripper, cache: Path, monkeypatch: pytest.Monkey
     assert seeds == list(range(len(attempts)))
 
 
+def test_a_grasp_that_repeats_a_miss_is_passed_over(flat: Gripper) -> None:
+    """The flat jaw from above at q = 10 mm: its pads' centres lie 10 mm either side of
+    the palm's axis. The same jaw turned half round about its approach repeats it; shifted
+    4 mm it repeats within 5 mm, shifted 6 mm (or one finger off) it does not. The next
+    ranked grasp that repeats no miss is executed; when all repeat, the top one."""
+    from types import SimpleNamespace
+
+    from isfgrasp.frames import axis_angle_rotations
+    from isfgrasp.sim.pick import _first_new, contact_points, repeats
+
+    q = np.array([0.010])
+
+    def grasp(x: float = 0.0, turn: float = 0.0):  # type: ignore[no-untyped-def]
+        R = DOWN @ axis_angle_rotations(np.array([[0.0, 0.0, 1.0]]), np.array([math.sin(turn)]),
+                                        np.array([math.cos(turn)]))[0]
+        return SimpleNamespace(gripper2object=make_pose(R, [x, 0.0, 0.045]), joints=q)
+
+    top = contact_points(flat, grasp())
+    c = top.mean(axis=0)
+    np.testing.assert_allclose(np.sort(np.linalg.norm(top - c, axis=1)), [0.010, 0.010],
+                               atol=1e-6)
+    assert repeats(contact_points(flat, grasp(turn=math.pi)), [top], 0.005)
+    assert repeats(contact_points(flat, grasp(x=0.004)), [top], 0.005)
+    assert not repeats(contact_points(flat, grasp(x=0.006)), [top], 0.005)
+    assert not repeats(contact_points(flat, grasp(turn=math.pi / 2)), [top], 0.005)
+    g0, g1, g2 = grasp(), grasp(turn=math.pi), grasp(x=0.02)
+    assert _first_new(flat, [g0, g1, g2], [top], 0.005) == (g2, 2)
+    assert _first_new(flat, [g0, g1], [top], 0.005) == (g0, 0)
+    assert _first_new(flat, [g0, g2], [top], 0.0) == (g0, 0)
+    assert _first_new(flat, [], [top], 0.005) == (None, 0)
+
+
 def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,
                   monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     from isfgrasp.cli import main

@@ -161,7 +161,8 @@ def segment(points: Array, *, distance: float = 0.004, min_points: int = 50) -> 
 def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
                       spacing: float, tolerance: float = 0.002, angles: int = 36,
                       max_points: int = 600, min_hidden: float = 0.1, seed: int = 0,
-                      max_contradiction: float = 0.15) -> tuple[Array, Array, float]:
+                      max_contradiction: float = 0.15, drop_facing: bool = True
+                      ) -> tuple[Array, Array, float]:
     """The hidden side of one part: ``(points, normals, contradiction)`` of its seen points
     reflected about the best vertical plane, keeping only reflections that land where the
     cameras did not see (and not within ``2.5 spacing`` of a seen point); ``contradiction``
@@ -176,7 +177,7 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     When even the best plane puts more than ``max_contradiction`` of its reflections in
     seen free space, the part is not symmetric about any vertical plane and nothing is
     completed (with two views such a plane puts phantom points in the little that is
-    left unseen).
+    left unseen). ``drop_facing``: as in :func:`ridge_completion`.
     """
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) < 10:
@@ -224,17 +225,25 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
     s = pts @ u
     refl = pts - 2.0 * (s - c)[:, None] * u
     rn = normals - 2.0 * (normals @ u)[:, None] * u
-    kp, kn = _hidden_reflections(refl, rn, tree, plane, seen, spacing, tolerance)
+    kp, kn = _hidden_reflections(refl, rn, tree, plane, seen, spacing, tolerance, drop_facing)
     return kp, kn, float(best[0])
 
 
 def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
-                        seen: SeenSpace, spacing: float, tolerance: float
-                        ) -> tuple[Array, Array]:
+                        seen: SeenSpace, spacing: float, tolerance: float,
+                        drop_facing: bool = False) -> tuple[Array, Array]:
     """The reflected points (and normals) a completion keeps: where no camera saw free
     space (``tolerance``), above the table, and not within ``2.5 spacing`` of a seen point
-    (``seen_tree``: the part's seen points)."""
+    (``seen_tree``: the part's seen points). With ``drop_facing``, not a reflection whose
+    normal faces a camera that saw a surface more than ``tolerance`` in front of it
+    either: a surface facing a camera is seen unless something stands before it, and
+    for a part's own reflection that is the part, so the reflection lies inside it (two
+    cameras on either side see the far side; the reflections left unseen are those)."""
     keep = ~seen.free(refl, tolerance=tolerance) & (height(plane, refl) > 0)
+    if drop_facing:
+        for v in seen.views:
+            faces = np.einsum("ij,ij->i", rn, v.viewpoint - refl) > 0.0
+            keep &= ~(faces & (v.excess(refl) > tolerance))
     if keep.any():
         d, _ = seen_tree.query(np.ascontiguousarray(refl[keep]), k=1)
         idx = np.flatnonzero(keep)
@@ -244,21 +253,27 @@ def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
 
 def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
                      spacing: float, tolerance: float = 0.002, max_width: float = 0.04,
-                     slab: float = 0.0015, min_tilt: float = 0.3, top_band: float = 0.001
+                     slab: float = 0.0015, min_tilt: float = 0.3, top_band: float = 0.001,
+                     vertex_band: float = 0.003, drop_facing: bool = True
                      ) -> tuple[Array, Array]:
     """The hidden side of one part by local symmetry: ``(points, normals)``.
 
     A camera above a part lying on a table sees its top and its near side; the far side,
     where a jaw closing across the part puts its other finger, is hidden. Each seen point
     whose normal has a horizontal part (more than ``min_tilt``) is reflected about the
-    vertical plane through the middle of its cross-section's top: the seen points within
-    ``slab`` of the vertical plane along that horizontal part, at most ``max_width``
-    inward, and within ``top_band`` of the highest of them (a top that reaches that far
-    has no middle and is skipped). The part is taken to be symmetric about its ridge
-    there, as a shaft, a handle or a body is. Unlike one plane for the whole part
+    vertical plane through its cross-section's ridge. The cross-section is the seen points
+    within ``slab`` of the vertical plane along that horizontal part, at most
+    ``max_width`` inward; its crest those within ``top_band`` of the highest (a crest that
+    reaches the window's end has no middle and is skipped). The ridge is the top of the
+    least-squares parabola through the cross-section's upper ``vertex_band`` where that
+    top lies within the crest and is known to 0.5 mm, else the crest's middle: the crest's
+    far end is seen at a grazing angle and thinned, so its middle lies nearer the camera
+    (``vertex_band`` 0: always the middle). The part is taken to be symmetric about its
+    ridge there, as a shaft, a handle or a body is. Unlike one plane for the whole part
     (:func:`mirror_completion`) this follows a curved or tapering part. A reflection is
-    kept where the cameras did not see free space (``tolerance``), above the table, and
-    not within ``2.5 spacing`` of a seen point.
+    kept where the cameras did not see free space (``tolerance``), above the table, not
+    within ``2.5 spacing`` of a seen point and, with ``drop_facing``, not where it faces
+    a camera that saw a surface in front of it (see :func:`_hidden_reflections`).
     """
     pts = np.asarray(points, dtype=np.float64)
     nrm = np.asarray(normals, dtype=np.float64)
@@ -284,9 +299,17 @@ def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpac
         hh = np.where(inside, h[None, :], -np.inf)
         # the ridge: the middle of the cross-section's top (within ``top_band`` of its
         # highest point: a flat top's middle, not its noisiest point)
-        crest = inside & (hh >= hh.max(axis=1, keepdims=True) - top_band)
+        top = hh.max(axis=1, keepdims=True)
+        crest = inside & (hh >= top - top_band)
         c_far = np.where(crest, inward, -np.inf).max(axis=1)
-        ridge = 0.5 * (np.where(crest, inward, np.inf).min(axis=1) + c_far)
+        c_near = np.where(crest, inward, np.inf).min(axis=1)
+        ridge = 0.5 * (c_near + c_far)
+        if vertex_band > 0:
+            # the crest's far end is seen at a grazing angle and thinned: the top of the
+            # parabola through the cross-section's upper ``vertex_band`` is the ridge
+            # where it lies within the crest
+            v = _parabola_vertex(inward, h, inside & (hh >= top - vertex_band))
+            ridge = np.where(np.isfinite(v) & (v >= c_near) & (v <= c_far), v, ridge)
         # a point on the ridge maps onto itself; a top that runs to the window's end (a
         # cross-section along a long part) has no middle
         ok = (ridge > 0.5 * spacing) & (c_far < max_width - 2.0 * spacing)
@@ -300,7 +323,51 @@ def ridge_completion(points: Array, normals: Array, plane: Array, seen: SeenSpac
     if not out_p:
         return empty
     return _hidden_reflections(np.concatenate(out_p), np.concatenate(out_n), KDTree(pts),
-                               plane, seen, spacing, tolerance)
+                               plane, seen, spacing, tolerance, drop_facing)
+
+
+def _parabola_vertex(t: Array, h: Array, mask: NDArray[np.bool_], *,
+                     max_std: float = 0.0005) -> Array:
+    """Per row of ``mask`` (rows: cross-sections; columns: points at ``t`` across it, height
+    ``h``), the ``t`` of the top of the least-squares parabola ``h = a t^2 + b t + c``
+    through the masked points; NaN where it is not a cap (``a >= 0``, fewer than 6 points),
+    its top lies outside the points' span or is not known to ``max_std`` (metres, one
+    standard error)."""
+    t, h = 1e3 * t, 1e3 * h  # millimetres: a well-scaled normal system
+    w = mask.astype(np.float64)
+    n = w.sum(axis=1)
+    tt = np.where(mask, t, 0.0)
+    mu = (w * tt).sum(axis=1) / np.maximum(n, 1.0)
+    x = np.where(mask, t - mu[:, None], 0.0)
+    y = np.where(mask, h[None, :], 0.0)
+    m = [(w * x ** k).sum(axis=1) for k in range(5)]
+    r = [(w * x ** k * y).sum(axis=1) for k in range(3)]
+    A = np.stack([np.stack([m[4], m[3], m[2]], -1), np.stack([m[3], m[2], m[1]], -1),
+                  np.stack([m[2], m[1], m[0]], -1)], -2)
+    rhs = np.stack([r[2], r[1], r[0]], -1)
+    out = np.full(len(n), np.nan)
+    good = n >= 6
+    good[good] = np.abs(np.linalg.det(A[good])) > 1e-9
+    if not good.any():
+        return out
+    coef = np.linalg.solve(A[good], rhs[good][:, :, None])[:, :, 0]
+    a, b = coef[:, 0], coef[:, 1]
+    # the top's standard error (delta method, the residuals' variance): a flat, noisy
+    # cross-section has a top anywhere
+    xg, yg, wg = x[good], y[good], w[good]
+    fit = coef[:, 0:1] * xg ** 2 + coef[:, 1:2] * xg + coef[:, 2:3]
+    s2 = (wg * (yg - fit) ** 2).sum(axis=1) / np.maximum(n[good] - 3.0, 1.0)
+    cov = s2[:, None, None] * np.linalg.inv(A[good])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(a < 0, -b / (2.0 * a), np.nan)
+        grad = np.stack([b / (2.0 * a ** 2), -1.0 / (2.0 * a), np.zeros_like(a)], -1)
+        std = np.sqrt(np.einsum("mi,mij,mj->m", grad, cov, grad))
+    v = np.where(std <= max_std * 1e3, v, np.nan)
+    lo = np.where(mask, t, np.inf).min(axis=1)[good] - mu[good]
+    hi = np.where(mask, t, -np.inf).max(axis=1)[good] - mu[good]
+    v = np.where((v >= lo) & (v <= hi), v + mu[good], np.nan)
+    out[good] = v
+    return 1e-3 * out
 
 
 def plane_basis(plane: Array) -> tuple[Array, Array]:

@@ -95,6 +95,10 @@ def add_pick_parser(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of drop, noise, planner")
     p.add_argument("--samples", type=int, default=60, help="ISF samples per pick (default 60)")
     p.add_argument("--max-attempts", type=int, help="default: twice the number of parts")
+    p.add_argument("--retry-distance", type=float, default=0.005, metavar="M",
+                   help="a grasp whose finger contacts all lie within M metres of a missed "
+                        "one's is passed over for the next ranked grasp (default 0.005; "
+                        "0 tries the top grasp again)")
     p.add_argument("--planner", choices=["cell", "mesh"], default="cell",
                    help="plan on the camera views (default) or on the true meshes")
     p.add_argument("--unheld", choices=["fallback", "drop"],
@@ -124,7 +128,8 @@ def pick_command(args: argparse.Namespace) -> int:
     if len(scales) != len(args.parts):
         raise InputError(f"{len(args.scale)} scales for {len(args.parts)} parts.",
                          field="--scale", fix="give one scale for every part, or one per part")
-    cfg = PickConfig(views=args.views, max_attempts=args.max_attempts)
+    cfg = PickConfig(views=args.views, max_attempts=args.max_attempts,
+                     retry_distance=args.retry_distance)
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
                       table=(0.0, 0.0, 1.0, 0.0))
     if args.unheld is not None:

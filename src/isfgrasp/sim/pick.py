@@ -15,7 +15,9 @@ them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clea
    a miss draws other starts instead of repeating the same plan;
 3. execute the top grasp (pre-grasp, straight approach, close under force, lift 10 cm;
    :meth:`CellSim.execute`), take a part that came up in the hand out of the cell,
-   re-settle the rest.
+   re-settle the rest. A grasp whose finger contacts all lie within
+   ``PickConfig.retry_distance`` of a grasp that missed is not tried again while the plan
+   ranks another (the report's ``rank`` says which was executed).
 
 The world frame of views, plans and the report is the table frame (table ``z = 0``,
 ``+z`` up). A miss is reported with its kind: ``no_grasp`` (nothing planned),
@@ -50,6 +52,7 @@ if TYPE_CHECKING:
     from ..camera import Camera
     from ..cell import CellConfig
     from ..gripper import Gripper
+    from ..planner import Grasp
     from ..views import View
 
 __all__ = ["PickConfig", "PickAttempt", "PickReport", "pick", "cameras", "render_views",
@@ -83,6 +86,10 @@ class PickConfig:
         Vertical gap between the dropped parts' bounding spheres (0.005).
     max_attempts : int or None
         Default ``2 N``.
+    retry_distance : float, m
+        A grasp whose finger contacts all lie within this of a missed attempt's (each
+        finger to the nearest of them, the table frame) repeats that miss: the next
+        ranked grasp is executed instead while there is one (0.005; 0 repeats).
     """
 
     views: int = 1
@@ -96,6 +103,7 @@ class PickConfig:
     drop_radius: float = 0.03
     drop_gap: float = 0.005
     max_attempts: int | None = None
+    retry_distance: float = 0.005
 
     def validate(self) -> PickConfig:
         if self.views not in (1, 2):
@@ -107,8 +115,10 @@ class PickConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"PickConfig.{name} must be positive, got {v!r}.")
-        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
-            raise InputError(f"PickConfig.noise_std must be >= 0, got {self.noise_std!r}.")
+        for name in ("noise_std", "retry_distance"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"PickConfig.{name} must be >= 0, got {v!r}.")
         return self
 
 
@@ -131,7 +141,9 @@ class PickAttempt:
         Wall-clock planning time (preprocessing and planning).
     grasp : dict or None
         The executed grasp: ``pose``, ``pregrasp_pose``, ``joints``, ``open_joints``,
-        ``approach``, ``segment``, ``hold_force_n``, ``in_unseen``.
+        ``approach``, ``segment``, ``hold_force_n``, ``in_unseen``, ``hold_checked``,
+        ``rank`` (1: the plan's top grasp; more when those above it repeated a miss) and
+        ``contacts`` (the finger contact centroids, table frame).
     result : ExecResult or None
     cloud : (n, 3) float
         The fused view points (table frame), for pictures; not in the JSON.
@@ -277,10 +289,43 @@ def _posed(cm_meshes: Sequence[trimesh.Trimesh], poses: dict[int, Array]
     return out
 
 
+def contact_points(gripper: Gripper, grasp: Grasp) -> Array:
+    """The grasp's finger contact centroids, ``(fingers, 3)`` in the grasp's frame."""
+    from ..frames import transform_points
+
+    return transform_points(np.asarray(grasp.gripper2object),
+                            gripper.contact_centroids(np.asarray(grasp.joints)))
+
+
+def repeats(contacts: Array, missed: Sequence[Array], distance: float) -> bool:
+    """Whether ``contacts`` (fingers, 3) put every finger within ``distance`` of one of a
+    missed grasp's contacts, for some grasp of ``missed`` (fingers matched to the nearest:
+    a jaw turned half round about its approach is the same grasp)."""
+    for m in missed:
+        d = np.linalg.norm(contacts[:, None, :] - m[None, :, :], axis=2).min(axis=1)
+        if bool(np.all(d <= distance)):
+            return True
+    return False
+
+
+def _first_new(gripper: Gripper, grasps: Sequence[Grasp], missed: Sequence[Array],
+               distance: float) -> tuple[Grasp | None, int]:
+    """The first of ``grasps`` that does not repeat a miss (or the first when all do) and
+    how many were passed over."""
+    if not grasps:
+        return None, 0
+    if distance > 0:
+        for k, g in enumerate(grasps):
+            if not repeats(contact_points(gripper, g), missed, distance):
+                return g, k
+    return grasps[0], 0
+
+
 def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellConfig,
-          planner: str, seed: int) -> tuple[ExecGrasp | None, dict[str, Any] | None, Array,
-                                            float, str | None]:
-    """Plan one pick: ``(grasp, record, cloud, seconds, why none)``."""
+          planner: str, seed: int, missed: Sequence[Array] = ()
+          ) -> tuple[ExecGrasp | None, dict[str, Any] | None, Array, float, str | None]:
+    """Plan one pick: ``(grasp, record, cloud, seconds, why none)``; a grasp that repeats
+    one of the ``missed`` contacts is passed over (``config.retry_distance``)."""
     from ..cell import plan_cell, plan_on_table
     from ..errors import ObjectFormatError
     from ..objects import object_from_mesh
@@ -290,20 +335,21 @@ def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellC
     meshes = _posed(sim.cm.part_meshes, poses)
     t0 = time.perf_counter()
     cloud = np.zeros((0, 3))
-    best = None
+    best, passed = None, 0
     try:
         if planner == "cell":
             views = render_views(meshes, config, seed=seed)
             cloud = np.concatenate([v.points for v in views])
             plan = plan_cell(gripper, views, cell_config)
-            best = plan.grasps[0] if plan.grasps else None
+            best, passed = _first_new(gripper, plan.grasps, missed, config.retry_distance)
         else:
             cloud = np.concatenate([np.asarray(m.vertices) for m in meshes])
             for m in sorted(meshes, key=lambda m: -float(m.bounds[1, 2])):
                 plan = plan_on_table(gripper, object_from_mesh(m), (0.0, 0.0, 1.0, 0.0),
                                      cell_config)
                 if plan.grasps:
-                    best = plan.grasps[0]
+                    best, passed = _first_new(gripper, plan.grasps, missed,
+                                              config.retry_distance)
                     break
     except ObjectFormatError as exc:  # e.g. no part seen above the table
         return None, None, cloud, time.perf_counter() - t0, f"no grasp planned: {exc}"
@@ -319,6 +365,7 @@ def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellC
         "hold_force_n": float(best.hold_force) if math.isfinite(best.hold_force) else None,
         "in_unseen": bool(pl.in_unseen),
         "hold_checked": bool(best.hold_force <= cell_config.plan.max_hold_force),
+        "rank": passed + 1, "contacts": contact_points(gripper, best).tolist(),
     }
     return (ExecGrasp(best.gripper2object, np.asarray(best.joints, dtype=np.float64),
                       pl.pregrasp, pl.open_joints), record, cloud, seconds, None)
@@ -381,6 +428,7 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
         settle = [sim.settle()]
         limit = cfg.max_attempts or 2 * len(meshes)
         attempts: list[PickAttempt] = []
+        missed: list[Array] = []  # the contacts of every grasp that missed
         for k in range(1, limit + 1):
             on = tuple(int(i) for i in np.flatnonzero(sim.active))
             if not on:
@@ -394,7 +442,8 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
             # planner samples (the same seed on the same scene would repeat a miss)
             ccfg_k = dataclasses.replace(ccfg, plan=dataclasses.replace(
                 ccfg.plan, seed=ccfg.plan.seed + k - 1))
-            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg_k, planner, seed + k)
+            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg_k, planner, seed + k,
+                                                      missed)
             if grasp is None:
                 attempt = PickAttempt(k, on, "no_grasp", why, None, plan_s, None, None,
                                       _thin(cloud), poses)
@@ -402,6 +451,8 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
                 result = sim.execute(grasp)
                 if result.picked is not None:
                     sim.remove_part(result.picked)
+                elif record is not None:
+                    missed.append(np.asarray(record["contacts"], dtype=np.float64))
                 attempt = PickAttempt(k, on, result.kind, result.reason, result.picked, plan_s,
                                       record, result, _thin(cloud), poses)
                 settle.append(sim.settle())
