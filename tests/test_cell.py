@@ -411,6 +411,25 @@ def test_completion_adds_nothing_inside_a_part_two_cameras_see() -> None:
         assert np.all(signed > -0.0015), (azimuths, np.sort(signed)[:5])
 
 
+def test_a_stray_reflection_is_not_kept() -> None:
+    """Reflections where no camera saw (no views): a 1.5 mm grid patch is kept whole, a
+    point 10 mm from it and a pair of points are not (each has fewer than three others
+    within three spacings)."""
+    from pykdtree.kdtree import KDTree as PyKDTree
+
+    from isfgrasp.tabletop import _hidden_reflections
+    from isfgrasp.visibility import SeenSpace
+
+    g = np.stack(np.meshgrid(np.arange(8), np.arange(8)), -1).reshape(-1, 2) * 0.0015
+    patch = np.c_[g, np.full(len(g), 0.01)]
+    stray = np.array([[0.03, 0.0, 0.01], [0.0, 0.03, 0.01], [0.0015, 0.03, 0.01]])
+    refl = np.vstack([patch, stray])
+    normals = np.tile([0.0, 0.0, 1.0], (len(refl), 1))
+    far = PyKDTree(np.array([[1.0, 1.0, 1.0]]))
+    kept, _ = _hidden_reflections(refl, normals, far, TABLE, SeenSpace([]), 0.0015, 0.002)
+    np.testing.assert_array_equal(kept, patch)
+
+
 def test_ridge_completion_adds_no_wall_inside_a_part_seen_end_on() -> None:
     """Seen along its axis the cylinder's top runs beyond the 4 cm window: that
     cross-section has no middle, and the end cap is not reflected into the part (what is

@@ -158,6 +158,10 @@ def segment(points: Array, *, distance: float = 0.004, min_points: int = 50) -> 
     return Segments(remap[comp], counts[order].astype(np.int64))
 
 
+MIN_COMPLETED = 3
+"""A completed point needs this many other completed points within three spacings."""
+
+
 def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpace, *,
                       spacing: float, tolerance: float = 0.002, angles: int = 36,
                       max_points: int = 600, min_hidden: float = 0.1, seed: int = 0,
@@ -234,7 +238,8 @@ def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
                         drop_facing: bool = False) -> tuple[Array, Array]:
     """The reflected points (and normals) a completion keeps: where no camera saw free
     space (``tolerance``), above the table, and not within ``2.5 spacing`` of a seen point
-    (``seen_tree``: the part's seen points). With ``drop_facing``, not a reflection whose
+    (``seen_tree``: the part's seen points), with at least ``MIN_COMPLETED`` others kept
+    within ``3 spacing``. With ``drop_facing``, not a reflection whose
     normal faces a camera that saw a surface more than ``tolerance`` in front of it
     either: a surface facing a camera is seen unless something stands before it, and
     for a part's own reflection that is the part, so the reflection lies inside it (two
@@ -248,6 +253,16 @@ def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
         d, _ = seen_tree.query(np.ascontiguousarray(refl[keep]), k=1)
         idx = np.flatnonzero(keep)
         keep[idx[np.asarray(d).ravel() < 2.5 * spacing]] = False
+    if keep.any():
+        # a surface is not a stray point: fewer than ``MIN_COMPLETED`` others kept within
+        # ``3 spacing`` and it goes too
+        kept = np.ascontiguousarray(refl[keep])
+        alone = np.ones(len(kept), dtype=np.bool_)
+        if len(kept) > MIN_COMPLETED:
+            d, _ = KDTree(kept).query(kept, k=MIN_COMPLETED + 1,
+                                      distance_upper_bound=3.0 * spacing)
+            alone = ~np.isfinite(np.asarray(d, dtype=np.float64)[:, -1])
+        keep[np.flatnonzero(keep)[alone]] = False
     return np.ascontiguousarray(refl[keep]), np.ascontiguousarray(rn[keep])
 
 
