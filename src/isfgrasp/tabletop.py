@@ -348,41 +348,48 @@ def _parabola_vertex(t: Array, h: Array, mask: NDArray[np.bool_], *,
     through the masked points; NaN where it is not a cap (``a >= 0``, fewer than 6 points),
     its top lies outside the points' span or is not known to ``max_std`` (metres, one
     standard error)."""
-    t, h = 1e3 * t, 1e3 * h  # millimetres: a well-scaled normal system
-    w = mask.astype(np.float64)
-    n = w.sum(axis=1)
-    tt = np.where(mask, t, 0.0)
-    mu = (w * tt).sum(axis=1) / np.maximum(n, 1.0)
-    x = np.where(mask, t - mu[:, None], 0.0)
-    y = np.where(mask, h[None, :], 0.0)
-    m = [(w * x ** k).sum(axis=1) for k in range(5)]
-    r = [(w * x ** k * y).sum(axis=1) for k in range(3)]
+    rows, cols = np.nonzero(mask)  # the masked points only: a cross-section is a sliver
+    m_rows = mask.shape[0]
+    out = np.full(m_rows, np.nan)
+    if not len(rows):
+        return out
+    tv, hv = 1e3 * t[rows, cols], 1e3 * h[cols]  # millimetres: a well-scaled system
+
+    def per_row(values: Array) -> Array:
+        return np.bincount(rows, weights=values, minlength=m_rows)
+
+    n = np.bincount(rows, minlength=m_rows).astype(np.float64)
+    mu = per_row(tv) / np.maximum(n, 1.0)
+    x = tv - mu[rows]
+    m = [n] + [per_row(x ** k) for k in range(1, 5)]
+    r = [per_row(x ** k * hv) for k in range(3)]
     A = np.stack([np.stack([m[4], m[3], m[2]], -1), np.stack([m[3], m[2], m[1]], -1),
                   np.stack([m[2], m[1], m[0]], -1)], -2)
     rhs = np.stack([r[2], r[1], r[0]], -1)
-    out = np.full(len(n), np.nan)
     good = n >= 6
     good[good] = np.abs(np.linalg.det(A[good])) > 1e-9
     if not good.any():
         return out
-    coef = np.linalg.solve(A[good], rhs[good][:, :, None])[:, :, 0]
-    a, b = coef[:, 0], coef[:, 1]
+    coef = np.full((m_rows, 3), np.nan)
+    coef[good] = np.linalg.solve(A[good], rhs[good][:, :, None])[:, :, 0]
     # the top's standard error (delta method, the residuals' variance): a flat, noisy
     # cross-section has a top anywhere
-    xg, yg, wg = x[good], y[good], w[good]
-    fit = coef[:, 0:1] * xg ** 2 + coef[:, 1:2] * xg + coef[:, 2:3]
-    s2 = (wg * (yg - fit) ** 2).sum(axis=1) / np.maximum(n[good] - 3.0, 1.0)
+    fit = coef[rows, 0] * x ** 2 + coef[rows, 1] * x + coef[rows, 2]
+    res = np.where(good[rows], hv - fit, 0.0)
+    s2 = per_row(res ** 2)[good] / np.maximum(n[good] - 3.0, 1.0)
     cov = s2[:, None, None] * np.linalg.inv(A[good])
+    a, b = coef[good, 0], coef[good, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         v = np.where(a < 0, -b / (2.0 * a), np.nan)
         grad = np.stack([b / (2.0 * a ** 2), -1.0 / (2.0 * a), np.zeros_like(a)], -1)
         std = np.sqrt(np.einsum("mi,mij,mj->m", grad, cov, grad))
     v = np.where(std <= max_std * 1e3, v, np.nan)
-    lo = np.where(mask, t, np.inf).min(axis=1)[good] - mu[good]
-    hi = np.where(mask, t, -np.inf).max(axis=1)[good] - mu[good]
-    v = np.where((v >= lo) & (v <= hi), v + mu[good], np.nan)
-    out[good] = v
-    return 1e-3 * out
+    lo, hi = np.full(m_rows, np.inf), np.full(m_rows, -np.inf)
+    np.minimum.at(lo, rows, x)
+    np.maximum.at(hi, rows, x)
+    v = np.where((v >= lo[good]) & (v <= hi[good]), v + mu[good], np.nan)
+    out[good] = 1e-3 * v
+    return out
 
 
 def plane_basis(plane: Array) -> tuple[Array, Array]:
