@@ -356,7 +356,8 @@ def _parabola_vertex(t: Array, h: Array, mask: NDArray[np.bool_], *,
     tv, hv = 1e3 * t[rows, cols], 1e3 * h[cols]  # millimetres: a well-scaled system
 
     def per_row(values: Array) -> Array:
-        return np.bincount(rows, weights=values, minlength=m_rows)
+        return np.asarray(np.bincount(rows, weights=values, minlength=m_rows),
+                          dtype=np.float64)
 
     n = np.bincount(rows, minlength=m_rows).astype(np.float64)
     mu = per_row(tv) / np.maximum(n, 1.0)
