@@ -388,7 +388,7 @@ def main() -> None:
     gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
                       table=(0.0, 0.0, 1.0, 0.0), completion=args.completion,
-                      normal_fit=args.normal_fit, unheld=args.unheld)
+                      normal_fit=args.normal_fit, unheld=args.unheld, blind_views="skip")
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,

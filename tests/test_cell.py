@@ -411,6 +411,27 @@ def test_completion_adds_nothing_inside_a_part_two_cameras_see() -> None:
         assert np.all(signed > -0.0015), (azimuths, np.sort(signed)[:5])
 
 
+def test_a_view_that_sees_no_part_is_an_error_or_left_out(caplog) -> None:
+    """Two views, the second of the bare table: by default that is an error naming the
+    field (a wrong camera pose is likely); with ``blind_views="skip"`` the part is found
+    from the first view alone, with a warning. A table alone is ``NoPartSeen``."""
+    from isfgrasp.errors import NoPartSeen
+
+    cyl = _lying_cylinder(0.010)
+    seen = view([cyl, table_mesh()], 90.0)
+    bare = view([table_mesh()], 270.0)
+    with pytest.raises(NoPartSeen, match="sees no part"):
+        observe([seen, bare], CellConfig(table=TABLE))
+    with caplog.at_level("WARNING"):
+        ob = observe([seen, bare], CellConfig(table=TABLE, blind_views="skip"))
+    assert "view 1" in caplog.text and "sees no part" in caplog.text
+    assert len(ob.segments) == 1
+    only = observe([seen], CellConfig(table=TABLE))
+    assert ob.segments[0]["points"] == only.segments[0]["points"]
+    with pytest.raises(NoPartSeen):
+        observe([bare], CellConfig(table=TABLE))
+
+
 def test_a_stray_reflection_is_not_kept() -> None:
     """Reflections where no camera saw (no views): a 1.5 mm grid patch is kept whole, a
     point 10 mm from it and a pair of points are not (each has fewer than three others

@@ -37,7 +37,7 @@ from pykdtree.kdtree import KDTree
 
 from .cell_config import CellConfig
 from .cell_constraints import CellConstraints, Placement, open_joints, rank_cell
-from .errors import InputError, ObjectFormatError
+from .errors import InputError, NoPartSeen, ObjectFormatError
 from .objects import ObjectData, PreparedObject, prepare_object, voxel_downsample
 from .planner import Grasp, PlanConfig, Planner, PlanResult, object_mass
 from .tabletop import (
@@ -199,16 +199,16 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     if table is not None:
         keep = height(table, pts) > cfg.table_band
     if keep.sum() < cfg.min_segment_points:
-        raise ObjectFormatError(f"only {int(keep.sum())} points lie above the table: the "
-                                "cloud shows no part.", path=_paths(views), field="points",
-                                fix="check the crop and the camera pose, or give --table.")
+        raise NoPartSeen(f"only {int(keep.sum())} points lie above the table: the cloud "
+                         "shows no part.", path=_paths(views), field="points",
+                         fix="check the crop and the camera pose, or give --table.")
     obj_pts, obj_nrm, obj_view = pts[keep], nrm[keep], prep.view_index[keep]
     segs = segment(obj_pts, distance=cfg.segment_distance,
                    min_points=cfg.min_segment_points)
     if segs.count == 0:
-        raise ObjectFormatError("no part found above the table (every group of points is "
-                                f"smaller than {cfg.min_segment_points}).", path=_paths(views),
-                                field="points", fix="check the crop, or lower min_segment_points")
+        raise NoPartSeen("no part found above the table (every group of points is smaller "
+                         f"than {cfg.min_segment_points}).", path=_paths(views), field="points",
+                         fix="check the crop, or lower min_segment_points")
     tree = KDTree(obj_pts)
     for i, e in enumerate(eyes):
         d, _ = tree.query(e[None, :], k=1)
@@ -219,9 +219,13 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
                                     "clouds' frame.")
     for i in range(len(views)):
         if not np.any((obj_view == i) & (segs.labels >= 0)):
-            raise ObjectFormatError("this view sees no part above the table.",
-                                    path=_path(views[i]), field="points",
-                                    fix="check its camera pose, or leave the view out.")
+            if cfg.blind_views == "skip":  # its depth still shows free space
+                log.warning("view %d (%s) sees no part above the table; planning on the "
+                            "others' points", i, _path(views[i]) or "no file")
+                continue
+            raise NoPartSeen("this view sees no part above the table.",
+                             path=_path(views[i]), field="points",
+                             fix="check its camera pose, or leave the view out.")
     seen = SeenSpace([ViewDepth(v.points, e) for v, e in zip(views, eyes, strict=True)])
     lab = segs.labels
     good = lab >= 0

@@ -75,6 +75,11 @@ class CellConfig:
     normal_fit : str
         The clouds' normals: ``"quadric"`` (of each point's local quadric; the default) or
         ``"plane"`` (of its neighbours' PCA plane), see :mod:`isfgrasp.views`.
+    blind_views : str
+        A view that sees no part above the table: ``"error"`` (the default; its camera pose
+        is likely wrong) or ``"skip"`` (planned on the other views' points, with a
+        warning; its depth still shows free space; a pick cell whose last parts one camera
+        does not see).
     seed_share : float
         With a table and two fingers, the share of samples that start from an antipodal
         seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across a local
@@ -108,6 +113,7 @@ class CellConfig:
     normal_fit: str = "quadric"
     seed_share: float = 0.75
     unheld: str = "fallback"
+    blind_views: str = "error"
 
     def validate(self) -> None:
         self.plan.validate()
@@ -120,6 +126,7 @@ class CellConfig:
             ("rank_gap", 0 <= self.rank_gap <= 0.01),
             ("unseen", self.unseen in ("allow", "reject")),
             ("unheld", self.unheld in ("drop", "fallback")),
+            ("blind_views", self.blind_views in ("error", "skip")),
             ("unseen_tolerance", self.unseen_tolerance >= 0),
             ("segment_distance", self.segment_distance > 0),
             ("min_segment_points", self.min_segment_points >= 1),

@@ -77,6 +77,10 @@ class ObjectFormatError(InputError):
     """An object mesh or point cloud cannot be used."""
 
 
+class NoPartSeen(ObjectFormatError):
+    """The views show no part above the table (an empty table, or a wrong camera pose)."""
+
+
 class GraspFileError(InputError):
     """A grasps file is malformed or does not match the gripper/object given."""
 

@@ -131,7 +131,7 @@ def pick_command(args: argparse.Namespace) -> int:
     cfg = PickConfig(views=args.views, max_attempts=args.max_attempts,
                      retry_distance=args.retry_distance)
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
-                      table=(0.0, 0.0, 1.0, 0.0))
+                      table=(0.0, 0.0, 1.0, 0.0), blind_views="skip")
     if args.unheld is not None:
         cell = dataclasses.replace(cell, unheld=args.unheld)
     report = pick(list(zip(args.parts, scales, strict=True)), args.gripper, views=args.views,

@@ -1,8 +1,8 @@
 """Sequential picking in MuJoCo: the paper's clutter experiment, repeatable.
 
 :func:`pick` drops the parts onto a table from seeded random poses and lets MuJoCo settle
-them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clear or
-``2 N`` attempts were made:
+them (:class:`~isfgrasp.sim.cell.CellSim`), then repeats until the table is clear (or no
+camera sees a part on it) or ``2 N`` attempts were made:
 
 1. render a depth image from each camera by ray casting the *true* meshes at their
    settled poses and the table (:mod:`isfgrasp.camera`: 640 x 480, 60 degree field of
@@ -43,7 +43,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from ..errors import InputError
+from ..errors import InputError, NoPartSeen
 from ..frames import make_pose, random_rotations
 from .cell import CellSim, CellSimConfig, ExecGrasp, ExecResult, build_cell_model
 from .config import SimConfig
@@ -351,7 +351,9 @@ def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellC
                     best, passed = _first_new(gripper, plan.grasps, missed,
                                               config.retry_distance)
                     break
-    except ObjectFormatError as exc:  # e.g. no part seen above the table
+    except NoPartSeen:
+        raise  # the table looks clear: the run ends (pick)
+    except ObjectFormatError as exc:
         return None, None, cloud, time.perf_counter() - t0, f"no grasp planned: {exc}"
     seconds = time.perf_counter() - t0
     if best is None:
@@ -391,7 +393,9 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
         Plan on the views (the robot's situation) or on the true meshes.
     config, cell_config, sim_config, cell_sim : optional settings
         ``cell_config`` defaults to :class:`isfgrasp.cell.CellConfig` with the table
-        given (``z = 0``) and the planner seeded with ``seed``.
+        given (``z = 0``), the planner seeded with ``seed`` and ``blind_views="skip"``
+        (a camera that no longer sees a part is left out of that attempt's plan). When
+        no camera sees a part on the table the run ends, with a note.
     cache : bool or path
         Decomposition cache.
     progress : callable, optional
@@ -415,7 +419,8 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
     g, _ = resolve_gripper(gripper)
     meshes, names = load_parts(parts)
     scfg = (sim_config or SimConfig()).validate()
-    ccfg = cell_config or CellConfig(plan=PlanConfig(seed=seed), table=(0.0, 0.0, 1.0, 0.0))
+    ccfg = cell_config or CellConfig(plan=PlanConfig(seed=seed), table=(0.0, 0.0, 1.0, 0.0),
+                                     blind_views="skip")
     cm = build_cell_model(g, meshes, config=scfg, seed=0, cache=cache)
     sim = CellSim(cm, scfg, cell_sim)
     notes = [f"convex parts of {names[int(k[4:])]} stick out by {d.fill_m * 1e3:.2f} mm "
@@ -442,8 +447,13 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
             # planner samples (the same seed on the same scene would repeat a miss)
             ccfg_k = dataclasses.replace(ccfg, plan=dataclasses.replace(
                 ccfg.plan, seed=ccfg.plan.seed + k - 1))
-            grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg_k, planner, seed + k,
-                                                      missed)
+            try:
+                grasp, record, cloud, plan_s, why = _plan(g, sim, cfg, ccfg_k, planner,
+                                                          seed + k, missed)
+            except NoPartSeen as exc:  # what a cell's cameras would show as a clear table
+                notes.append(f"attempt {k}: the cameras see no part on the table ({exc}); "
+                             f"stopped with part(s) {list(on)} off it")
+                break
             if grasp is None:
                 attempt = PickAttempt(k, on, "no_grasp", why, None, plan_s, None, None,
                                       _thin(cloud), poses)
