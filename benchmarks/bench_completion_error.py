@@ -7,11 +7,11 @@ degree field of view, 0.4 m, 45 degrees elevation, 0.5 mm noise). The views are 
 points are then completed by every variant below, and each completed point's signed
 distance to the true mesh is measured (positive inside the part):
 
-- ``ridge``: :func:`isfgrasp.tabletop.ridge_completion` as the cell runs it;
+- ``ridge``: :func:`isfgrasp.completion.ridge_completion` as the cell runs it;
 - ``ridge, crest middle``: the ridge at the middle of the crest (``vertex_band=0``) and
   every reflection kept where no camera saw free space (``drop_facing=False``), the
   completion before the parabola top and the facing test;
-- ``mirror``: :func:`isfgrasp.tabletop.mirror_completion`.
+- ``mirror``: :func:`isfgrasp.completion.mirror_completion`.
 
 Two sets, reported apart: the shared objects and the generalisation set
 (:func:`isfgrasp.genset.parts`, seed 0; never tuned to).
@@ -40,11 +40,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from bench_cell import _load, resting_pose  # noqa: E402  (this folder: the same stable pose)
 from isfgrasp.cell import CellConfig, observe  # noqa: E402
+from isfgrasp.completion import mirror_completion, ridge_completion  # noqa: E402
 from isfgrasp.genset import parts as genset_parts  # noqa: E402
 from isfgrasp.io import atomic_write_text  # noqa: E402
 from isfgrasp.objects import load_object  # noqa: E402
 from isfgrasp.sim.pick import PickConfig, render_views  # noqa: E402
-from isfgrasp.tabletop import mirror_completion, ridge_completion  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 VIEWS = (("1 view az 0", 1, 0.0), ("1 view az 90", 1, 90.0), ("2 views az 0", 2, 0.0),

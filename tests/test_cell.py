@@ -383,7 +383,7 @@ def test_parabola_vertex_finds_the_top_of_a_circle_from_a_one_sided_window() -> 
     """The top of a circle's cap (R 10 mm, centre at t = 2 mm) from points 6 mm to one
     side and 7 mm to the other: within 0.05 mm (the cap is nearly a parabola); a valley,
     a line and too few points give NaN."""
-    from isfgrasp.tabletop import _parabola_vertex
+    from isfgrasp.completion import _parabola_vertex
 
     t = np.linspace(-0.004, 0.009, 40)
     cap = np.sqrt(0.010 ** 2 - (t - 0.002) ** 2)
@@ -438,7 +438,7 @@ def test_a_stray_reflection_is_not_kept() -> None:
     within three spacings)."""
     from pykdtree.kdtree import KDTree as PyKDTree
 
-    from isfgrasp.tabletop import _hidden_reflections
+    from isfgrasp.completion import _hidden_reflections
     from isfgrasp.visibility import SeenSpace
 
     g = np.stack(np.meshgrid(np.arange(8), np.arange(8)), -1).reshape(-1, 2) * 0.0015

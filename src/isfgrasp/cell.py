@@ -7,7 +7,7 @@ on a table, :func:`plan_on_table`). Data flow::
       -> table plane on them (given, or RANSAC: tabletop.fit_plane); its points are not the
          part, and only the rest is cleaned, smoothed, and given normals facing its camera
       -> segments above the table (tabletop.segment), their hidden sides completed by
-         reflection (CellConfig.completion: tabletop.ridge_completion, mirror_completion
+         reflection (CellConfig.completion: completion.ridge_completion, mirror_completion
          or both), mass and centre of mass per segment
       -> Planner (ISF etc.) on seen + completed points, with CellConstraints:
            starts whose approach axis lies in the cone, each ISF result turned back into
@@ -37,18 +37,11 @@ from pykdtree.kdtree import KDTree
 
 from .cell_config import CellConfig
 from .cell_constraints import CellConstraints, Placement, open_joints, rank_cell
+from .completion import mirror_completion, ridge_completion
 from .errors import InputError, NoPartSeen, ObjectFormatError
 from .objects import ObjectData, PreparedObject, prepare_object, voxel_downsample
 from .planner import Grasp, PlanConfig, Planner, PlanResult, object_mass
-from .tabletop import (
-    fit_plane,
-    height,
-    mirror_completion,
-    plane_from_coefficients,
-    ridge_completion,
-    segment,
-    segment_mass,
-)
+from .tabletop import fit_plane, height, plane_from_coefficients, segment, segment_mass
 from .visibility import SeenSpace, ViewDepth
 
 if TYPE_CHECKING:

@@ -69,8 +69,8 @@ class CellConfig:
         Complete each part's hidden side by reflection (clouds).
     completion : str
         How: ``"mirror"`` (one vertical plane for the whole part,
-        :func:`isfgrasp.tabletop.mirror_completion`), ``"ridge"`` (each cross-section about
-        its own ridge, :func:`isfgrasp.tabletop.ridge_completion`; the default) or
+        :func:`isfgrasp.completion.mirror_completion`), ``"ridge"`` (each cross-section about
+        its own ridge, :func:`isfgrasp.completion.ridge_completion`; the default) or
         ``"both"`` (their union, thinned to the spacing).
     normal_fit : str
         The clouds' normals: ``"quadric"`` (of each point's local quadric; the default) or
