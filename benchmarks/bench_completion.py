@@ -112,6 +112,22 @@ def markdown(sets: dict[str, list[dict[str, Any]]], meta: dict[str, Any]) -> str
     return "\n".join(out) + "\n"
 
 
+def benchmark_parts(shared: Path, wanted: list[str]) -> list[tuple[str, str, Any]]:
+    """``(set name, part name, mesh)`` of the shared objects (their ``objects.json`` scale)
+    and of the generalisation set (seed 0), those of ``wanted`` ("shared", "genset")."""
+    todo: list[tuple[str, str, Any]] = []
+    if "shared" in wanted:
+        spec = json.loads((shared / "objects" / "objects.json").read_text())["objects"]
+        for o in spec:
+            mesh = load_object(shared / "objects" / o["file"], scale=o["scale"]).mesh
+            todo.append(("shared objects", o["name"], mesh))
+    if "genset" in wanted:
+        for p in genset_parts(0):
+            if p.mesh is not None:
+                todo.append(("generalisation set (seed 0)", p.name, p.mesh))
+    return todo
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shared", type=Path, default=HERE.parent.parent / "shared")
@@ -125,17 +141,7 @@ def main() -> None:
                             "load_start": _load(), "command": "python benchmarks/"
                             "bench_completion.py " + " ".join(sys.argv[1:])}
     t0 = time.perf_counter()
-    todo: list[tuple[str, str, Any]] = []
-    wanted = args.set.split(",")
-    if "shared" in wanted:
-        spec = json.loads((shared / "objects" / "objects.json").read_text())["objects"]
-        for o in spec:
-            mesh = load_object(shared / "objects" / o["file"], scale=o["scale"]).mesh
-            todo.append(("shared objects", o["name"], mesh))
-    if "genset" in wanted:
-        for p in genset_parts(0):
-            if p.mesh is not None:
-                todo.append(("generalisation set (seed 0)", p.name, p.mesh))
+    todo = benchmark_parts(shared, args.set.split(","))
     sets: dict[str, list[dict[str, Any]]] = {}
     for set_name, name, mesh in todo:
         row = one(gripper, name, mesh, args.samples)

@@ -39,11 +39,10 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from bench_cell import _load, resting_pose  # noqa: E402  (this folder: the same stable pose)
+from bench_completion import benchmark_parts  # noqa: E402  (this folder: the same parts)
 from isfgrasp.cell import CellConfig, observe  # noqa: E402
 from isfgrasp.completion import mirror_completion, ridge_completion  # noqa: E402
-from isfgrasp.genset import parts as genset_parts  # noqa: E402
 from isfgrasp.io import atomic_write_text  # noqa: E402
-from isfgrasp.objects import load_object  # noqa: E402
 from isfgrasp.sim.pick import PickConfig, render_views  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -142,17 +141,7 @@ def main() -> None:
                             "load_start": _load(), "command": "python benchmarks/"
                             "bench_completion_error.py " + " ".join(sys.argv[1:])}
     t0 = time.perf_counter()
-    todo: list[tuple[str, str, Any]] = []
-    wanted = args.set.split(",")
-    if "shared" in wanted:
-        spec = json.loads((shared / "objects" / "objects.json").read_text())["objects"]
-        for o in spec:
-            mesh = load_object(shared / "objects" / o["file"], scale=o["scale"]).mesh
-            todo.append(("shared objects", o["name"], mesh))
-    if "genset" in wanted:
-        for p in genset_parts(0):
-            if p.mesh is not None:
-                todo.append(("generalisation set (seed 0)", p.name, p.mesh))
+    todo = benchmark_parts(shared, args.set.split(","))
     sets: dict[str, list[dict[str, Any]]] = {}
     for set_name, name, mesh in todo:
         sets.setdefault(set_name, []).append(one(name, mesh))

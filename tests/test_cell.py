@@ -447,7 +447,8 @@ def test_a_stray_reflection_is_not_kept() -> None:
     refl = np.vstack([patch, stray])
     normals = np.tile([0.0, 0.0, 1.0], (len(refl), 1))
     far = PyKDTree(np.array([[1.0, 1.0, 1.0]]))
-    kept, _ = _hidden_reflections(refl, normals, far, TABLE, SeenSpace([]), 0.0015, 0.002)
+    kept, _ = _hidden_reflections(refl, normals, far, TABLE, SeenSpace([]), 0.0015, 0.002,
+                                  True)
     np.testing.assert_array_equal(kept, patch)
 
 

@@ -104,7 +104,7 @@ def mirror_completion(points: Array, normals: Array, plane: Array, seen: SeenSpa
 
 def _hidden_reflections(refl: Array, rn: Array, seen_tree: KDTree, plane: Array,
                         seen: SeenSpace, spacing: float, tolerance: float,
-                        drop_facing: bool = False) -> tuple[Array, Array]:
+                        drop_facing: bool) -> tuple[Array, Array]:
     """The reflected points (and normals) a completion keeps: where no camera saw free
     space (``tolerance``), above the table, and not within ``2.5 spacing`` of a seen point
     (``seen_tree``: the part's seen points), with at least ``MIN_COMPLETED`` others kept

@@ -452,7 +452,7 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
                                                           seed + k, missed)
             except NoPartSeen as exc:  # what a cell's cameras would show as a clear table
                 notes.append(f"attempt {k}: the cameras see no part on the table ({exc}); "
-                             f"stopped with part(s) {list(on)} off it")
+                             f"stopped with part(s) {list(on)} still in the cell")
                 break
             if grasp is None:
                 attempt = PickAttempt(k, on, "no_grasp", why, None, plan_s, None, None,
