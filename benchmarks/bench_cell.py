@@ -376,6 +376,9 @@ def main() -> None:
                     help="single parts: the views' noise and the planner's seed")
     ap.add_argument("--retry-distance", type=float, default=PickConfig.retry_distance,
                     help="clutter: PickConfig.retry_distance (0: a miss may be repeated)")
+    ap.add_argument("--rank-friction", default=str(CellConfig.rank_friction),
+                    help="CellConfig.rank_friction: a grasp that would not hold with this "
+                         "friction ranks one tier lower ('none': not checked)")
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")
@@ -388,13 +391,16 @@ def main() -> None:
     gripper = load_gripper(shared / "grippers" / "groove-y10" / "groove-y10.gripper.toml")
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
                       table=(0.0, 0.0, 1.0, 0.0), completion=args.completion,
-                      normal_fit=args.normal_fit, unheld=args.unheld, blind_views="skip")
+                      normal_fit=args.normal_fit, unheld=args.unheld, blind_views="skip",
+                      rank_friction=(None if args.rank_friction.lower() == "none"
+                                     else float(args.rank_friction)))
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
                             "azimuths": azimuths, "completion": args.completion,
                             "normal_fit": args.normal_fit, "seed": args.seed,
                             "unheld": args.unheld, "retry_distance_m": args.retry_distance,
+                            "rank_friction": cell.rank_friction,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()

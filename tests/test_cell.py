@@ -119,7 +119,7 @@ def test_grasps_resting_least_on_unseen_space_rank_first(gripper) -> None:
     assert len(set(unseen)) >= 2 and risk == sorted(risk)
     for g in plan.grasps:
         p = g.placement
-        assert p.risk == p.unseen_risk + (p.path_gap < p.rank_gap)
+        assert p.risk == p.unseen_risk + (p.path_gap < p.rank_gap) + p.fragile
         assert p.unseen_risk == ((not p.contact_seen.all()) + (p.path_unseen_depth > 0)
                                  + bool(p.unseen_links))
         assert p.in_unseen == (p.path_unseen_depth > 0 or bool(p.unseen_links))
@@ -159,6 +159,9 @@ def test_unheld_fallback_returns_grasps_that_fail_only_the_hold_check(gripper, c
     for g in plan.grasps:
         assert g.hold_force > weak.grip_force / weak.hold_safety
         assert g.executable(weak.min_coverage) and g.placement.ok
+    # their pre-grasps, paths and unseen space were tested like any other grasp's: the
+    # camera sees the box from +x, so a jaw closing across x puts a finger in its shadow
+    assert any(g.placement.in_unseen for g in plan.grasps)
     from isfgrasp.cell import cell_document
 
     doc = cell_document(plan, gripper, object_path=None, scale=1.0, sources=["view"])
@@ -214,6 +217,37 @@ def test_a_path_that_grazes_a_neighbour_is_rejected(gripper, gap_mm, clear) -> N
     else:
         assert reason == "the approach path collides"
         assert gap == pytest.approx(gap_mm * 1e-3, abs=0.0004)
+
+
+def _prism(theta_deg: float, h: float = 0.02, b: float = 0.011,
+           length: float = 0.03) -> trimesh.Trimesh:
+    """A prism along x on the table, ``2 b`` wide at its foot, its two long sides leaning
+    in by ``theta_deg`` from the vertical."""
+    t = b - h * np.tan(np.radians(theta_deg))
+    yz = [(-b, 0.0), (b, 0.0), (t, h), (-t, h)]
+    return trimesh.convex.convex_hull(np.array([(x, y, z) for x in (-length / 2, length / 2)
+                                                for y, z in yz]))
+
+
+@pytest.mark.parametrize("theta_deg, fragile", [(0.0, False), (16.0, False), (22.0, True)])
+def test_a_hold_that_needs_more_friction_than_the_rank_friction_is_fragile(
+        gripper, theta_deg, fragile) -> None:
+    """Squeezed across two faces leaning in by theta, a part stays in the hand only while
+    tan(theta) < mu (closed form): 22 degrees holds with the planner's friction 0.5
+    (26.6 degrees) but not with the ranking's 0.35 (19.3 degrees)."""
+    from isfgrasp.hold import finger_contacts, required_grip_force
+    from isfgrasp.quality import settle
+
+    part = _prism(theta_deg)
+    scene = _scene(gripper, [part])
+    cons = _constraints(gripper, [part])
+    q = gripper.upper.copy()
+    s = settle(scene.collider, top_down(True, np.array([0.0, 0.0, 0.01]), gripper, q), q)
+    contacts = finger_contacts(scene.collider, s.gripper2object, s.joints,
+                               distance=PlanConfig().contact_distance)
+    assert required_grip_force(contacts, part.center_mass, 0.01 * 9.81, friction=0.5) < 5.0
+    assert cons._fragile(contacts, 0) == fragile
+    assert not _constraints(gripper, [part], rank_friction=None)._fragile(contacts, 0)
 
 
 def test_open_joints_widen_by_the_margin(gripper) -> None:

@@ -114,6 +114,7 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "unseen_tolerance_m": cfg.unseen_tolerance,
         "table_clearance_m": cfg.table_clearance,
         "rank_gap_m": cfg.rank_gap,
+        "rank_friction": cfg.rank_friction,
         "completion": (cfg.completion if cfg.complete and plan.table is not None
                        else "none"),
         "normal_fit": cfg.normal_fit,

@@ -48,6 +48,10 @@ class CellConfig:
         point (the grasp pose included) counts as one more risk (see
         :attr:`Placement.risk`); it is not rejected. 2.5 mm: about the completed hidden
         side's error (one view: median 1.5 mm, docs/cell.md); 1 mm before.
+    rank_friction : float or None
+        Ranking: a grasp that would not hold with this friction coefficient instead of
+        the planner's (``plan.friction``, 0.5) counts as one more risk (see
+        :attr:`Placement.risk`); it is not rejected. None: not checked.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -101,6 +105,7 @@ class CellConfig:
     path_step: float = 0.0025
     path_clearance: float = 0.0
     rank_gap: float = 0.0025
+    rank_friction: float | None = 0.35
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -124,6 +129,8 @@ class CellConfig:
             ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
             ("path_clearance", 0 <= self.path_clearance <= 0.002),
             ("rank_gap", 0 <= self.rank_gap <= 0.01),
+            ("rank_friction", self.rank_friction is None
+             or 0 < self.rank_friction <= self.plan.friction),
             ("unseen", self.unseen in ("allow", "reject")),
             ("unheld", self.unheld in ("drop", "fallback")),
             ("blind_views", self.blind_views in ("error", "skip")),

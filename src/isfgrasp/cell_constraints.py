@@ -45,6 +45,7 @@ class Placement:
     table_clearance: float
     path_gap: float = float("inf")
     rank_gap: float = 0.0
+    fragile: bool = False
 
     @property
     def in_unseen(self) -> bool:
@@ -60,10 +61,12 @@ class Placement:
 
     @property
     def risk(self) -> int:
-        """The cell's ranking tier (0-4, fewest first): :attr:`unseen_risk`, plus one when
+        """The cell's ranking tier (0-5, fewest first): :attr:`unseen_risk`, plus one when
         the open hand's approach passes within ``rank_gap`` of a seen or completed point
-        (``path_gap``: a completion's error is about that size)."""
-        return self.unseen_risk + int(self.path_gap < self.rank_gap)
+        (``path_gap``: a completion's error is about that size), plus one when the grasp
+        would not hold with the lower friction ``CellConfig.rank_friction``
+        (:attr:`fragile`: a cloud's normals are some degrees off at an edge)."""
+        return self.unseen_risk + int(self.path_gap < self.rank_gap) + int(self.fragile)
 
     def to_json(self, gripper: Gripper) -> dict[str, Any]:
         """The grasp file's cell fields of this grasp (see docs/grasp-output.md)."""
@@ -88,6 +91,7 @@ class Placement:
                                    else float(self.table_clearance * 1e3)),
             "approach_gap_mm": (None if not np.isfinite(self.path_gap)
                                 else float(self.path_gap * 1e3)),
+            "fragile_hold": bool(self.fragile),
             "risk": self.risk,
             "cell_check": "ok" if self.ok else self.reason,
         }
@@ -261,7 +265,8 @@ class CellConstraints:
     def check(self, scene: Scene, grasp: Grasp) -> Grasp:
         """Check one evaluated grasp (see the module docstring); a grasp that fails the
         table, approach-cone, pre-grasp or path test is marked colliding. The path and
-        unseen-space tests run only for grasps that would otherwise be executable."""
+        unseen-space tests run only for grasps that pass every other test (the hold check
+        too with ``unheld="drop"``; with the fallback such a grasp may be returned)."""
         cfg = self.config
         pc = cfg.plan
         T, q = grasp.gripper2object, grasp.joints
@@ -281,6 +286,7 @@ class CellConstraints:
         if reason is None and two:
             reason = "the fingers touch two parts"
         hold = grasp.hold_force
+        contacts = None
         if reason is None and grasp.collision_free and np.isfinite(hold) and seg >= 0:
             mass, com = self.masses[seg]
             contacts = (grasp.contacts if grasp.contacts is not None else
@@ -290,16 +296,30 @@ class CellConstraints:
         unseen_links: tuple[str, ...] = ()
         path_unseen = 0.0
         candidate = replace(grasp, hold_force=hold)
-        if reason is None and candidate.executable(pc.min_coverage,
-                                                   max_hold_force=pc.max_hold_force):
+        # with the fallback, a grasp that fails only the hold check may be returned, so it
+        # is tested like the others
+        limit = pc.max_hold_force if cfg.unheld == "drop" else float("inf")
+        if reason is None and candidate.executable(pc.min_coverage, max_hold_force=limit):
             unseen_depth, unseen_links = self._unseen(scene, T, q)
             reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
+            fragile = not hold <= pc.max_hold_force or self._fragile(contacts, seg)
         else:
             gap = float("inf")
+            fragile = True
         placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
-                              unseen_links, path_unseen, clearance, gap, cfg.rank_gap)
+                              unseen_links, path_unseen, clearance, gap, cfg.rank_gap, fragile)
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
+
+    def _fragile(self, contacts: Any, seg: int) -> bool:
+        """Whether the grasp fails the hold check with ``CellConfig.rank_friction`` in
+        place of the planner's friction (False when that is None)."""
+        rf = self.config.rank_friction
+        if rf is None or contacts is None:
+            return False
+        mass, com = self.masses[seg]
+        need = required_grip_force(contacts, com, mass * GRAVITY, friction=rf)
+        return not need <= self.config.plan.max_hold_force
 
     def _held(self, scene: Scene, T: Array, q: Array) -> tuple[int, NDArray[np.bool_], bool]:
         """The segment the fingers' patches touch (majority of the points within 2 mm),
