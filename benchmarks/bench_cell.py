@@ -121,7 +121,9 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
         return None, info
     g = plan.grasps[0]
     pl = g.placement
-    info["in_unseen"] = bool(pl.in_unseen)
+    info.update(in_unseen=bool(pl.in_unseen), risk=int(pl.risk), fragile_hold=bool(pl.fragile),
+                hold_force_n=float(g.hold_force) if np.isfinite(g.hold_force) else None,
+                held=bool(g.hold_force <= plan.config.plan.max_hold_force))
     return ExecGrasp(g.gripper2object, np.asarray(g.joints, dtype=np.float64), pl.pregrasp,
                      pl.open_joints), info
 

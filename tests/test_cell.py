@@ -153,8 +153,8 @@ def test_unheld_fallback_returns_grasps_that_fail_only_the_hold_check(gripper, c
         plan = plan_cell(gripper, [v], CellConfig(plan=weak))
     assert plan.grasps and "no grasp passed the hold check" in caplog.text
     assert plan.executable == []
-    # by the cell's risk, and within a risk those that could hold at some force first
-    key = [(g.placement.risk, not np.isfinite(g.hold_force)) for g in plan.grasps]
+    # those that could hold at some force first, each kind by the cell's risk
+    key = [(not np.isfinite(g.hold_force), g.placement.risk) for g in plan.grasps]
     assert key == sorted(key)
     for g in plan.grasps:
         assert g.hold_force > weak.grip_force / weak.hold_safety

@@ -428,8 +428,12 @@ def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     ranked = ranked_under(pc.max_hold_force)
     fallback = not ranked and cfg.unheld == "fallback"
     if fallback:
-        ranked = sorted(ranked_under(float("inf")), key=lambda gr: not np.isfinite(gr.hold_force))
-    ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
+        # those that hold at some force first (the others are squeezed out of the hand at
+        # any force), each kind by the cell's risk
+        ranked = sorted(ranked_under(float("inf")),
+                        key=lambda gr: (not np.isfinite(gr.hold_force), tier(gr)))
+    else:
+        ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
         ranked = [r for r in ranked if r.placement is None or not r.placement.in_unseen]
     if fallback and ranked:
