@@ -142,7 +142,8 @@ class PickAttempt:
     grasp : dict or None
         The executed grasp: ``pose``, ``pregrasp_pose``, ``joints``, ``open_joints``,
         ``approach``, ``segment``, ``hold_force_n``, ``in_unseen``, ``hold_checked``,
-        ``risk`` and ``fragile_hold`` (see docs/grasp-output.md), ``rank`` (1: the plan's top grasp; more when those above it repeated a miss) and
+        ``risk`` and ``fragile_hold`` (see docs/grasp-output.md),
+        ``rank`` (1: the plan's top grasp; more when those above it repeated a miss) and
         ``contacts`` (the finger contact centroids, table frame).
     result : ExecResult or None
     cloud : (n, 3) float
