@@ -378,7 +378,7 @@ def main() -> None:
                     help="single parts: the views' noise and the planner's seed")
     ap.add_argument("--retry-distance", type=float, default=PickConfig.retry_distance,
                     help="clutter: PickConfig.retry_distance (0: a miss may be repeated)")
-    ap.add_argument("--rank-friction", default=str(CellConfig.rank_friction),
+    ap.add_argument("--rank-friction", default=str(CellConfig.rank_friction).lower(),
                     help="CellConfig.rank_friction: a grasp that would not hold with this "
                          "friction ranks one tier lower ('none': not checked)")
     ap.add_argument("--skip-single", action="store_true")

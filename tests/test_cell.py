@@ -153,8 +153,9 @@ def test_unheld_fallback_returns_grasps_that_fail_only_the_hold_check(gripper, c
         plan = plan_cell(gripper, [v], CellConfig(plan=weak))
     assert plan.grasps and "no grasp passed the hold check" in caplog.text
     assert plan.executable == []
-    # those that could hold at some force first, each kind by the cell's risk
-    key = [(not np.isfinite(g.hold_force), g.placement.risk) for g in plan.grasps]
+    # those that could hold at some force first, then those whose contacts were all seen
+    key = [(not np.isfinite(g.hold_force), not g.placement.contact_seen.all())
+           for g in plan.grasps]
     assert key == sorted(key)
     for g in plan.grasps:
         assert g.hold_force > weak.grip_force / weak.hold_safety
@@ -240,14 +241,14 @@ def test_a_hold_that_needs_more_friction_than_the_rank_friction_is_fragile(
 
     part = _prism(theta_deg)
     scene = _scene(gripper, [part])
-    cons = _constraints(gripper, [part])
+    cons = _constraints(gripper, [part], rank_friction=0.35)
     q = gripper.upper.copy()
     s = settle(scene.collider, top_down(True, np.array([0.0, 0.0, 0.01]), gripper, q), q)
     contacts = finger_contacts(scene.collider, s.gripper2object, s.joints,
                                distance=PlanConfig().contact_distance)
     assert required_grip_force(contacts, part.center_mass, 0.01 * 9.81, friction=0.5) < 5.0
     assert cons._fragile(contacts, 0) == fragile
-    assert not _constraints(gripper, [part], rank_friction=None)._fragile(contacts, 0)
+    assert not _constraints(gripper, [part])._fragile(contacts, 0)  # the default: unchecked
 
 
 def test_open_joints_widen_by_the_margin(gripper) -> None:

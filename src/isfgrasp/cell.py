@@ -271,13 +271,14 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
                           clusters=max(pc.clusters, 2 * len(obs.segments)), t0=t0)
     t_prep, c_prep = time.perf_counter() - t0, time.process_time()
     result = planner.plan(scene)
+    ranked = rank_cell(result, cfg, lambda g: cons.recheck(scene, g))
     # CPU seconds of this process beside the wall times: on a loaded machine they say
     # what one core needs
     timing = {"preprocess_s": t_prep, "plan_s": result.timing["plan_s"],
               "views_cpu_s": obs.views_cpu_s, "observe_cpu_s": c_obs - c0,
               "preprocess_cpu_s": c_prep - c0,
               "plan_cpu_s": time.process_time() - c_prep}
-    result = replace(result, grasps=rank_cell(result, cfg), timing=timing)
+    result = replace(result, grasps=ranked, timing=timing)
     poses = [None if v.camera2world is None else np.asarray(v.camera2world) for v in views]
     return CellPlan(result, obs.table, obs.segments, obs.viewpoints, approach, cfg, timing,
                     poses)
@@ -310,7 +311,7 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
     planner = Planner(gripper, pc, constraints=cons)
     scene = planner.scene(prepared, mass=mass, com=com, t0=t0)
     result = planner.plan(scene)
-    ranked = rank_cell(result, cfg)
+    ranked = rank_cell(result, cfg, lambda g: cons.recheck(scene, g))
     result = replace(result, grasps=ranked)
     info = [{"points": int(len(prepared.points)), "completed_points": 0,
              "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,

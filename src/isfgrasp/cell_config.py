@@ -51,7 +51,9 @@ class CellConfig:
     rank_friction : float or None
         Ranking: a grasp that would not hold with this friction coefficient instead of
         the planner's (``plan.friction``, 0.5) counts as one more risk (see
-        :attr:`Placement.risk`); it is not rejected. None: not checked.
+        :attr:`Placement.risk`); it is not rejected. None (the default): not checked.
+        0.35 was tried in MuJoCo and not kept: the grasps it marked held as often as the
+        others (docs/cell.md).
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -105,7 +107,7 @@ class CellConfig:
     path_step: float = 0.0025
     path_clearance: float = 0.0
     rank_gap: float = 0.0025
-    rank_friction: float | None = 0.35
+    rank_friction: float | None = None
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None

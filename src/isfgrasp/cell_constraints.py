@@ -6,7 +6,7 @@ it, and where the hand enters space no camera saw free; the per-grasp report
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -265,8 +265,9 @@ class CellConstraints:
     def check(self, scene: Scene, grasp: Grasp) -> Grasp:
         """Check one evaluated grasp (see the module docstring); a grasp that fails the
         table, approach-cone, pre-grasp or path test is marked colliding. The path and
-        unseen-space tests run only for grasps that pass every other test (the hold check
-        too with ``unheld="drop"``; with the fallback such a grasp may be returned)."""
+        unseen-space tests run only for grasps that would otherwise be executable (a grasp
+        that fails only the hold check gets them from :meth:`recheck` when the fallback
+        needs it)."""
         cfg = self.config
         pc = cfg.plan
         T, q = grasp.gripper2object, grasp.joints
@@ -296,26 +297,46 @@ class CellConstraints:
         unseen_links: tuple[str, ...] = ()
         path_unseen = 0.0
         candidate = replace(grasp, hold_force=hold)
-        # with the fallback, a grasp that fails only the hold check may be returned, so it
-        # is tested like the others
-        limit = pc.max_hold_force if cfg.unheld == "drop" else float("inf")
-        if reason is None and candidate.executable(pc.min_coverage, max_hold_force=limit):
+        if reason is None and candidate.executable(pc.min_coverage,
+                                                   max_hold_force=pc.max_hold_force):
             unseen_depth, unseen_links = self._unseen(scene, T, q)
             reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
-            fragile = not hold <= pc.max_hold_force or self._fragile(contacts, seg)
+            fragile = self._fragile(contacts, seg, hold)
         else:
             gap = float("inf")
-            fragile = True
+            fragile = cfg.rank_friction is not None
         placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
                               unseen_links, path_unseen, clearance, gap, cfg.rank_gap, fragile)
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
 
-    def _fragile(self, contacts: Any, seg: int) -> bool:
-        """Whether the grasp fails the hold check with ``CellConfig.rank_friction`` in
-        place of the planner's friction (False when that is None)."""
+    def recheck(self, scene: Scene, grasp: Grasp) -> Grasp:
+        """A grasp :meth:`check` passed over because it failed only the hold check, given
+        the path and unseen-space tests it skipped (for ``unheld="fallback"``); any other
+        grasp is returned as it is."""
+        pl, pc = grasp.placement, self.config.plan
+        if (pl is None or not pl.ok or grasp.hold_force <= pc.max_hold_force
+                or not grasp.executable(pc.min_coverage)):
+            return grasp
+        T, q = grasp.gripper2object, grasp.joints
+        unseen_depth, unseen_links = self._unseen(scene, T, q)
+        reason, path_unseen, gap = self._path(scene, T, q, pl.open_joints, pl.approach,
+                                              pl.segment)
+        placement = replace(pl, ok=reason is None, reason=reason, unseen_depth=unseen_depth,
+                            unseen_links=unseen_links, path_unseen_depth=path_unseen,
+                            path_gap=gap, fragile=self.config.rank_friction is not None)
+        return replace(grasp, collision_free=reason is None, placement=placement)
+
+    def _fragile(self, contacts: Any, seg: int, hold: float = 0.0) -> bool:
+        """Whether the grasp (needing ``hold`` newtons with the planner's friction) fails
+        the hold check with ``CellConfig.rank_friction`` in its place (False when that is
+        None: not checked)."""
         rf = self.config.rank_friction
-        if rf is None or contacts is None:
+        if rf is None:
+            return False
+        if not hold <= self.config.plan.max_hold_force:
+            return True  # less friction holds no better
+        if contacts is None:
             return False
         mass, com = self.masses[seg]
         need = required_grip_force(contacts, com, mass * GRAVITY, friction=rf)
@@ -413,11 +434,15 @@ class CellConstraints:
         return None, unseen, gap
 
 
-def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
+def rank_cell(result: PlanResult, cfg: CellConfig,
+              recheck: Callable[[Grasp], Grasp] | None = None) -> list[Grasp]:
+    """The cell's ranking (see docs/cell.md); ``recheck`` (:meth:`CellConstraints.recheck`)
+    gives the fallback's grasps the tests they skipped."""
     pc = cfg.plan
+    samples = result.samples
 
     def ranked_under(max_hold_force: float) -> list[Grasp]:
-        return rank_grasps(result.samples, min_coverage=pc.min_coverage,
+        return rank_grasps(samples, min_coverage=pc.min_coverage,
                            merge_distance=pc.merge_distance,
                            merge_angle_deg=pc.merge_angle_deg, max_hold_force=max_hold_force,
                            rank_by=pc.rank_by, preferred_coverage=pc.preferred_coverage)
@@ -429,9 +454,17 @@ def rank_cell(result: PlanResult, cfg: CellConfig) -> list[Grasp]:
     fallback = not ranked and cfg.unheld == "fallback"
     if fallback:
         # those that hold at some force first (the others are squeezed out of the hand at
-        # any force), each kind by the cell's risk
-        ranked = sorted(ranked_under(float("inf")),
-                        key=lambda gr: (not np.isfinite(gr.hold_force), tier(gr)))
+        # any force), then those whose contacts were all seen, then the planner's order
+        # (fit): what is in doubt is the hold, and the risk tiers (the approach and the
+        # closed hand in unseen space, a close pass) ordered these worse in MuJoCo
+        # (docs/cell.md)
+        def doubt(gr: Grasp) -> tuple[bool, bool]:
+            seen = gr.placement is None or bool(np.all(gr.placement.contact_seen))
+            return not np.isfinite(gr.hold_force), not seen
+
+        if recheck is not None:
+            samples = [recheck(gr) for gr in samples]
+        ranked = sorted(ranked_under(float("inf")), key=doubt)
     else:
         ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
