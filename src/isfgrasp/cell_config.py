@@ -62,7 +62,7 @@ class CellConfig:
         contacts lie on a completed hidden side whose normals can be tens of degrees off):
         return the grasps that pass every other test, those with a finite holding force
         first, with a warning, the file marking them ``executable`` false (``fallback``,
-        the default: in MuJoCo about half of them hold, see docs/cell.md), or none
+        the default: in MuJoCo clutter about half of them hold, see docs/cell.md), or none
         (``drop``).
     unseen_tolerance : float, metres
         Depth behind a seen surface still counted as seen (noise, the finger's clearance).
