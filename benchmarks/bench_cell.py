@@ -173,10 +173,11 @@ def execution_model(gripper: Any, sim_mesh: Any,
 
 def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float],
            cfg: CellConfig) -> dict[str, Any]:
-    """One shared part settled on the table, seen and planned with ``cfg`` (its planner
-    seed seeds the views too), each top grasp executed."""
-    mesh = load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh
-    assert mesh is not None, obj["file"]
+    """One part (a shared object, or ``obj["mesh"]``) settled on the table, seen and
+    planned with ``cfg`` (its planner seed seeds the views too), each top grasp executed."""
+    mesh = (obj["mesh"] if "mesh" in obj else
+            load_object(shared / "objects" / obj["file"], scale=obj["scale"]).mesh)
+    assert mesh is not None, obj["name"]
     sim_mesh, dev_mm = sim_geometry(mesh)
     P0 = resting_pose(mesh)
     # settled by physics (the part decomposed whole, as the pick run does): a stable pose
@@ -381,12 +382,22 @@ def main() -> None:
     ap.add_argument("--rank-friction", default=str(CellConfig.rank_friction).lower(),
                     help="CellConfig.rank_friction: a grasp that would not hold with this "
                          "friction ranks one tier lower ('none': not checked)")
+    ap.add_argument("--genset", type=int, metavar="SEED",
+                    help="single parts only: the generalisation set's meshes "
+                         "(isfgrasp.genset, regenerated from SEED) instead of the shared "
+                         "objects")
     ap.add_argument("--skip-single", action="store_true")
     ap.add_argument("--skip-clutter", action="store_true")
     ap.add_argument("--out", type=Path, default=HERE / "results")
     args = ap.parse_args()
     shared = args.shared if args.shared.is_dir() else Path("/work/shared")
     objects = json.loads((shared / "objects" / "objects.json").read_text())["objects"]
+    if args.genset is not None:
+        from isfgrasp import genset
+
+        objects = [{"name": p.name, "mesh": p.mesh} for p in genset.parts(args.genset)
+                   if p.mesh is not None]
+        args.skip_clutter = True
     if args.objects:
         wanted = set(args.objects.split(","))
         objects = [o for o in objects if o["name"] in wanted]
@@ -402,7 +413,7 @@ def main() -> None:
                             "azimuths": azimuths, "completion": args.completion,
                             "normal_fit": args.normal_fit, "seed": args.seed,
                             "unheld": args.unheld, "retry_distance_m": args.retry_distance,
-                            "rank_friction": cell.rank_friction,
+                            "rank_friction": cell.rank_friction, "genset_seed": args.genset,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()
