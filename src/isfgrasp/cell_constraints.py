@@ -299,8 +299,8 @@ class CellConstraints:
         candidate = replace(grasp, hold_force=hold)
         if reason is None and candidate.executable(pc.min_coverage,
                                                    max_hold_force=pc.max_hold_force):
-            unseen_depth, unseen_links = self._unseen(scene, T, q)
-            reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
+            unseen_depth, unseen_links, reason, path_unseen, gap = self._entry(
+                scene, T, q, qo, a, seg)
             fragile = self._fragile(contacts, seg, hold)
         else:
             gap = float("inf")
@@ -318,14 +318,22 @@ class CellConstraints:
         if (pl is None or not pl.ok or grasp.hold_force <= pc.max_hold_force
                 or not grasp.executable(pc.min_coverage)):
             return grasp
-        T, q = grasp.gripper2object, grasp.joints
-        unseen_depth, unseen_links = self._unseen(scene, T, q)
-        reason, path_unseen, gap = self._path(scene, T, q, pl.open_joints, pl.approach,
-                                              pl.segment)
+        unseen_depth, unseen_links, reason, path_unseen, gap = self._entry(
+            scene, grasp.gripper2object, grasp.joints, pl.open_joints, pl.approach,
+            pl.segment)
         placement = replace(pl, ok=reason is None, reason=reason, unseen_depth=unseen_depth,
                             unseen_links=unseen_links, path_unseen_depth=path_unseen,
-                            path_gap=gap, fragile=self.config.rank_friction is not None)
+                            path_gap=gap, fragile=self._fragile(None, pl.segment,
+                                                                grasp.hold_force))
         return replace(grasp, collision_free=reason is None, placement=placement)
+
+    def _entry(self, scene: Scene, T: Array, q: Array, qo: Array, a: Array, seg: int
+               ) -> tuple[float, tuple[str, ...], str | None, float, float]:
+        """The unseen-space and path tests of a grasp that passed the others:
+        ``(unseen depth, unseen links, path failure or None, path unseen depth, gap)``."""
+        unseen_depth, unseen_links = self._unseen(scene, T, q)
+        reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
+        return unseen_depth, unseen_links, reason, path_unseen, gap
 
     def _fragile(self, contacts: Any, seg: int, hold: float = 0.0) -> bool:
         """Whether the grasp (needing ``hold`` newtons with the planner's friction) fails
