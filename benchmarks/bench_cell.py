@@ -122,6 +122,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
     g = plan.grasps[0]
     pl = g.placement
     info.update(in_unseen=bool(pl.in_unseen), risk=int(pl.risk), fragile_hold=bool(pl.fragile),
+                push_sideways=bool(pl.sideways), pad_end=bool(pl.pad_end),
                 hold_force_n=float(g.hold_force) if np.isfinite(g.hold_force) else None,
                 held=bool(g.hold_force <= plan.config.plan.max_hold_force))
     return ExecGrasp(g.gripper2object, np.asarray(g.joints, dtype=np.float64), pl.pregrasp,
@@ -382,6 +383,12 @@ def main() -> None:
     ap.add_argument("--rank-friction", default=str(CellConfig.rank_friction).lower(),
                     help="CellConfig.rank_friction: a grasp that would not hold with this "
                          "friction ranks one tier lower ('none': not checked)")
+    ap.add_argument("--rank-push", action="store_true",
+                    help="CellConfig.rank_push: a finger whose first touch pushes the part "
+                         "sideways ranks the grasp one tier lower")
+    ap.add_argument("--rank-pad-end", action="store_true",
+                    help="CellConfig.rank_pad_end: a part held at a pad's end ranks the "
+                         "grasp one tier lower")
     ap.add_argument("--genset", type=int, metavar="SEED",
                     help="single parts only: the generalisation set's meshes "
                          "(isfgrasp.genset, regenerated from SEED) instead of the shared "
@@ -406,14 +413,16 @@ def main() -> None:
                       table=(0.0, 0.0, 1.0, 0.0), completion=args.completion,
                       normal_fit=args.normal_fit, unheld=args.unheld, blind_views="skip",
                       rank_friction=(None if args.rank_friction.lower() == "none"
-                                     else float(args.rank_friction)))
+                                     else float(args.rank_friction)),
+                      rank_push=args.rank_push, rank_pad_end=args.rank_pad_end)
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
                             "azimuths": azimuths, "completion": args.completion,
                             "normal_fit": args.normal_fit, "seed": args.seed,
                             "unheld": args.unheld, "retry_distance_m": args.retry_distance,
-                            "rank_friction": cell.rank_friction, "genset_seed": args.genset,
+                            "rank_friction": cell.rank_friction, "rank_push": cell.rank_push,
+                            "rank_pad_end": cell.rank_pad_end, "genset_seed": args.genset,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()

@@ -16,6 +16,7 @@ from isfgrasp.camera import orbit_camera, render_depth, write_view
 from isfgrasp.cell import CellConfig, CellConstraints, observe, open_joints, plan_cell
 from isfgrasp.cli import main
 from isfgrasp.errors import ObjectFormatError
+from isfgrasp.fitting import FitResult
 from isfgrasp.gripper import load_gripper
 from isfgrasp.objects import ObjectData, PreparedObject
 from isfgrasp.planner import PlanConfig, Planner
@@ -523,3 +524,90 @@ def test_start_rotations_are_rotations_with_the_approach_in_the_cone(gripper) ->
     ang = np.arctan2(c[:, 1], c[:, 0])
     hist, _ = np.histogram(ang, bins=8, range=(-np.pi, np.pi))
     assert hist.min() > 0.8 * len(ang) / 8
+
+
+def _leaning_block(theta_deg: float, h: float = 0.02, b: float = 0.011,
+                   length: float = 0.03) -> trimesh.Trimesh:
+    """A block standing on the table, its face at ``y = -b`` upright and across x, the
+    opposite face turned about the vertical by ``theta_deg`` (through ``(0, b)``)."""
+    t = np.tan(np.radians(theta_deg))
+    xy = [(-length / 2, -b), (length / 2, -b), (length / 2, b + t * length / 2),
+          (-length / 2, b - t * length / 2)]
+    return trimesh.convex.convex_hull(np.array([(x, y, z) for x, y in xy for z in (0.0, h)]))
+
+
+@pytest.mark.parametrize("theta_deg", [10.0, 20.0])
+def test_a_finger_on_a_face_turned_past_the_friction_angle_pushes_sideways(
+        gripper, theta_deg) -> None:
+    """The jaw closes across y on a block whose one face is turned by theta about the
+    vertical: that finger's contacts lean by theta in the table's plane, the other's by 0.
+    With friction 0.3 (a friction angle of 16.7 degrees) both grasps hold, but at 20
+    degrees a finger touching first pushes the block sideways, and with ``rank_push`` the
+    grasp counts one more risk."""
+    from isfgrasp.closing import push_lean
+    from isfgrasp.quality import settle
+
+    part = _leaning_block(theta_deg)
+    scene = _scene(gripper, [part])
+    q = gripper.upper.copy()
+    s = settle(scene.collider, top_down(True, np.array([0.0, 0.0, 0.013]), gripper, q), q)
+    pc = PlanConfig(friction=0.3)
+    fit = FitResult(s.gripper2object, s.joints, 0.0, True, 0, np.zeros((0, 4)))
+    grasp = Planner(gripper, pc).evaluate(scene, s.gripper2object, s.joints, fit=fit)
+    assert grasp.collision_free and grasp.hold_force < 5.0
+    assert grasp.contacts is not None and all(len(p) for p in grasp.contacts.points)
+    lean = np.sort(np.degrees(push_lean(grasp.contacts, TABLE[:3])))
+    assert lean == pytest.approx([0.0, theta_deg], abs=1.0)
+    for flag in (True, False):
+        cons = _constraints(gripper, [part], plan=pc, rank_push=flag)
+        pl = cons.check(scene, grasp).placement
+        assert pl.sideways == (flag and theta_deg > 16.7)
+        assert pl.risk == int(pl.sideways) + pl.unseen_risk + int(pl.path_gap < pl.rank_gap)
+
+
+@pytest.mark.parametrize("shift_mm", [0.0, 5.0, 8.0, 10.0])
+def test_a_short_cylinder_held_off_the_pads_middle_sits_at_its_end(gripper,
+                                                                    shift_mm) -> None:
+    """A cylinder (R 10 mm, 10 mm long) lying along x in the grooves, the pads' middle
+    ``shift`` along x from its middle: the fingers touch it where the pad and the cylinder
+    overlap, so the contacts' centroid is the overlap's middle (closed form), measured in
+    the pad's half-length; past 3/4 of it the part sits at the pad's end."""
+    from isfgrasp.closing import PAD_END, pad_offsets
+    from isfgrasp.hold import finger_contacts
+    from isfgrasp.quality import settle
+
+    r, length, shift = 0.010, 0.010, shift_mm * 1e-3
+    part = _lying_cylinder(r, length)
+    scene = _scene(gripper, [part])
+    q = gripper.upper.copy()
+    s = settle(scene.collider, top_down(True, np.array([shift, 0.0, r]), gripper, q), q)
+    contacts = finger_contacts(scene.collider, s.gripper2object, s.joints,
+                               distance=PlanConfig().contact_distance)
+    assert all(len(p) > 5 for p in contacts.points)
+    # the pads' half-length along the groove (base y, world x here), from the patch meshes
+    half = [float(np.ptp(f.patch.vertices[:, 1])) / 2 for f in gripper.fingers]
+    lo, hi = max(-length / 2, shift - half[0]), min(length / 2, shift + half[0])
+    expected = abs((lo + hi) / 2 - shift) / half[0]
+    got = pad_offsets(gripper, s.gripper2object, s.joints, contacts)
+    assert got == pytest.approx([expected, expected], abs=0.06)
+    assert bool(np.any(got > PAD_END)) == (expected > PAD_END)
+
+
+def test_the_closing_flags_count_in_the_risk_and_the_file_says_so(gripper) -> None:
+    """With ``rank_push`` and ``rank_pad_end`` the grasps file records both flags per grasp
+    and both settings in its scene; each grasp's risk is the sum of what it counts."""
+    from isfgrasp.cell import cell_document
+
+    v = view([table_mesh(), box([0.03, 0.016, 0.02])], 30.0)
+    cfg = CellConfig(plan=PlanConfig(samples=20, seed=2), rank_push=True, rank_pad_end=True)
+    plan = plan_cell(gripper, [v], cfg)
+    assert any(g.placement.sideways for g in plan.grasps)
+    assert any(g.placement.pad_end for g in plan.grasps)
+    doc = cell_document(plan, gripper, object_path=None, scale=1.0, sources=["view"])
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
+    assert doc["scene"]["rank_push"] is True and doc["scene"]["rank_pad_end"] is True
+    for g, e in zip(plan.grasps, doc["grasps"], strict=True):
+        pl = g.placement
+        assert e["push_sideways"] == pl.sideways and e["pad_end"] == pl.pad_end
+        assert e["risk"] == (pl.unseen_risk + int(pl.path_gap < pl.rank_gap)
+                             + int(pl.fragile) + int(pl.sideways) + int(pl.pad_end))

@@ -115,6 +115,8 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "table_clearance_m": cfg.table_clearance,
         "rank_gap_m": cfg.rank_gap,
         "rank_friction": cfg.rank_friction,
+        "rank_push": cfg.rank_push,
+        "rank_pad_end": cfg.rank_pad_end,
         "completion": (cfg.completion if cfg.complete and plan.table is not None
                        else "none"),
         "normal_fit": cfg.normal_fit,

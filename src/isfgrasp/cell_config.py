@@ -54,6 +54,11 @@ class CellConfig:
         :attr:`Placement.risk`); it is not rejected. None (the default): not checked.
         0.35 was tried in MuJoCo and not kept: the grasps it marked held as often as the
         others (docs/cell.md).
+    rank_push : bool
+        Ranking: a grasp with a finger whose contacts lean, across the table, from its
+        closing direction by more than the friction angle ``atan(plan.friction)`` counts as
+        one more risk: touching first, that finger pushes the part sideways
+        (:mod:`isfgrasp.closing`). It is not rejected.
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -108,6 +113,8 @@ class CellConfig:
     path_clearance: float = 0.0
     rank_gap: float = 0.0025
     rank_friction: float | None = None
+    rank_push: bool = False
+    rank_pad_end: bool = False
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .cell_config import CellConfig
+from .closing import at_pad_end, pushes_sideways
 from .frames import axis_angle_rotations, rotations_between
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .planner import Grasp, PlanResult, Scene, rank_grasps
@@ -46,6 +47,8 @@ class Placement:
     path_gap: float = float("inf")
     rank_gap: float = 0.0
     fragile: bool = False
+    sideways: bool = False
+    pad_end: bool = False
 
     @property
     def in_unseen(self) -> bool:
@@ -61,12 +64,17 @@ class Placement:
 
     @property
     def risk(self) -> int:
-        """The cell's ranking tier (0-5, fewest first): :attr:`unseen_risk`, plus one when
+        """The cell's ranking tier (0-7, fewest first): :attr:`unseen_risk`, plus one when
         the open hand's approach passes within ``rank_gap`` of a seen or completed point
         (``path_gap``: a completion's error is about that size), plus one when the grasp
         would not hold with the lower friction ``CellConfig.rank_friction``
-        (:attr:`fragile`: a cloud's normals are some degrees off at an edge)."""
-        return self.unseen_risk + int(self.path_gap < self.rank_gap) + int(self.fragile)
+        (:attr:`fragile`: a cloud's normals are some degrees off at an edge), plus one when
+        a finger touching first would push the part off its closing line across the table
+        (:attr:`sideways`, :mod:`isfgrasp.closing`; with ``CellConfig.rank_push``), plus
+        one when a finger holds the part at its pad's end (:attr:`pad_end`; with
+        ``CellConfig.rank_pad_end``)."""
+        return (self.unseen_risk + int(self.path_gap < self.rank_gap) + int(self.fragile)
+                + int(self.sideways) + int(self.pad_end))
 
     def to_json(self, gripper: Gripper) -> dict[str, Any]:
         """The grasp file's cell fields of this grasp (see docs/grasp-output.md)."""
@@ -92,6 +100,8 @@ class Placement:
             "approach_gap_mm": (None if not np.isfinite(self.path_gap)
                                 else float(self.path_gap * 1e3)),
             "fragile_hold": bool(self.fragile),
+            "push_sideways": bool(self.sideways),
+            "pad_end": bool(self.pad_end),
             "risk": self.risk,
             "cell_check": "ok" if self.ok else self.reason,
         }
@@ -302,11 +312,17 @@ class CellConstraints:
             unseen_depth, unseen_links, reason, path_unseen, gap = self._entry(
                 scene, T, q, qo, a, seg)
             fragile = self._fragile(contacts, seg, hold)
+            sideways = (cfg.rank_push and self.table is not None and contacts is not None
+                        and pushes_sideways(contacts, self.table[:3], pc.friction))
+            pad_end = (cfg.rank_pad_end and contacts is not None
+                       and at_pad_end(self.gripper, T, q, contacts))
         else:
             gap = float("inf")
             fragile = cfg.rank_friction is not None
+            sideways = pad_end = False
         placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
-                              unseen_links, path_unseen, clearance, gap, cfg.rank_gap, fragile)
+                              unseen_links, path_unseen, clearance, gap, cfg.rank_gap, fragile,
+                              sideways, pad_end)
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
 

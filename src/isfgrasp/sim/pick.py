@@ -142,7 +142,8 @@ class PickAttempt:
     grasp : dict or None
         The executed grasp: ``pose``, ``pregrasp_pose``, ``joints``, ``open_joints``,
         ``approach``, ``segment``, ``hold_force_n``, ``in_unseen``, ``hold_checked``,
-        ``risk`` and ``fragile_hold`` (see docs/grasp-output.md),
+        ``risk``, ``fragile_hold``, ``push_sideways`` and ``pad_end`` (see
+        docs/grasp-output.md),
         ``rank`` (1: the plan's top grasp; more when those above it repeated a miss) and
         ``contacts`` (the finger contact centroids, table frame).
     result : ExecResult or None
@@ -368,7 +369,8 @@ def _plan(gripper: Gripper, sim: CellSim, config: PickConfig, cell_config: CellC
         "hold_force_n": float(best.hold_force) if math.isfinite(best.hold_force) else None,
         "in_unseen": bool(pl.in_unseen),
         "hold_checked": bool(best.hold_force <= cell_config.plan.max_hold_force),
-        "risk": int(pl.risk), "fragile_hold": bool(pl.fragile),
+        "risk": int(pl.risk), "fragile_hold": bool(pl.fragile), "push_sideways": bool(pl.sideways),
+        "pad_end": bool(pl.pad_end),
         "rank": passed + 1, "contacts": contact_points(gripper, best).tolist(),
     }
     return (ExecGrasp(best.gripper2object, np.asarray(best.joints, dtype=np.float64),
