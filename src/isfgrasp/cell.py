@@ -8,7 +8,8 @@ on a table, :func:`plan_on_table`). Data flow::
          part, and only the rest is cleaned, smoothed, and given normals facing its camera
       -> segments above the table (tabletop.segment), their hidden sides completed by
          reflection (CellConfig.completion: completion.ridge_completion, mirror_completion
-         or both), mass and centre of mass per segment
+         or both; with no table and one view: completion.axis_mirror_completion, see
+         PlanConfig.hidden_side), mass and centre of mass per segment
       -> Planner (ISF etc.) on seen + completed points, with CellConstraints:
            starts whose approach axis lies in the cone, each ISF result turned back into
            the cone, and each grasp checked: links above the table, the pre-grasp and the
@@ -37,7 +38,7 @@ from pykdtree.kdtree import KDTree
 
 from .cell_config import CellConfig
 from .cell_constraints import CellConstraints, Placement, open_joints, rank_cell
-from .completion import mirror_completion, ridge_completion
+from .completion import axis_mirror_completion, mirror_completion, ridge_completion
 from .errors import InputError, NoPartSeen, ObjectFormatError
 from .objects import ObjectData, PreparedObject, prepare_object, voxel_downsample
 from .planner import Grasp, PlanConfig, Planner, PlanResult, object_mass
@@ -115,8 +116,7 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "table_clearance_m": cfg.table_clearance,
         "rank_gap_m": cfg.rank_gap,
         "rank_friction": cfg.rank_friction,
-        "completion": (cfg.completion if cfg.complete and plan.table is not None
-                       else "none"),
+        "completion": _completion_name(cfg, plan.table, len(plan.viewpoints)),
         "normal_fit": cfg.normal_fit,
         "unheld": cfg.unheld,
         "segments": [{"points": s["points"], "completed_points": s["completed_points"],
@@ -227,10 +227,15 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     comp_p, comp_n, comp_l = [obj_pts], [obj_nrm], [lab]
     observed = [np.ones(len(obj_pts), dtype=np.bool_)]
     seg_info: list[dict[str, Any]] = []
+    method = _completion_name(cfg, table, len(views))
     for s in range(segs.count):
         sp, sn = obj_pts[lab == s], obj_nrm[lab == s]
         cp, cn, contra = (np.zeros((0, 3)), np.zeros((0, 3)), 1.0)
-        if cfg.complete and table is not None:
+        if method == "axis_mirror":  # no table, one view
+            cp, cn, contra = axis_mirror_completion(sp, sn, seen, spacing=pc.spacing,
+                                                    tolerance=cfg.unseen_tolerance,
+                                                    seed=pc.seed)
+        elif cfg.complete and table is not None:
             cp, cn, contra = _complete(sp, sn, table, seen, cfg)
         comp_p.append(cp)
         comp_n.append(cn)
@@ -240,6 +245,11 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
         seg_info.append({"points": int(len(sp)), "completed_points": int(len(cp)),
                          "mirror_contradiction": float(contra), "mass_kg": m,
                          "com": com, "centroid": sp.mean(axis=0)})
+    if method == "axis_mirror":
+        log.warning("one view and no table: each part's hidden side is assumed to mirror its "
+                    "seen side about the plane through its axis (completed points: %s); "
+                    "--completion none plans on the seen points only",
+                    ", ".join(str(s["completed_points"]) for s in seg_info))
     if pc.object_mass is None:
         log.warning("part masses estimated from the seen points at %g kg/m^3 (heights over "
                     "the table: %s g); pass --mass if it is known",
@@ -259,7 +269,7 @@ def plan_cell(gripper: Gripper, views: Sequence[View], config: CellConfig | None
     c_obs = time.process_time()
     pc = cfg.plan
     data = ObjectData(None, 1.0, obs.points, obs.normals, None)
-    prepared = PreparedObject(data, obs.points, obs.normals, pc.spacing)
+    prepared = PreparedObject(data, obs.points, obs.normals, pc.spacing, obs.observed)
     approach = _approach(cfg, obs.table)
     masses = obs.masses
     big = int(np.argmax([m for m, _ in masses]))
@@ -317,6 +327,17 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
              "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,
              "centroid": prepared.points.mean(axis=0)}]
     return CellPlan(result, plane, info, [], approach, cfg, dict(result.timing))
+
+
+def _completion_name(cfg: CellConfig, table: Array | None, views: int) -> str:
+    """How the parts' hidden sides are completed: ``CellConfig.completion`` on a table,
+    ``"axis_mirror"`` with no table and one view (``PlanConfig.hidden_side`` "mirror"),
+    else ``"none"``."""
+    if not cfg.complete:
+        return "none"
+    if table is not None:
+        return cfg.completion
+    return "axis_mirror" if views == 1 and cfg.plan.hidden_side == "mirror" else "none"
 
 
 def _complete(sp: Array, sn: Array, table: Array, seen: SeenSpace, cfg: CellConfig

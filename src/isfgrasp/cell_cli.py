@@ -57,7 +57,9 @@ def cell_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--completion", choices=["ridge", "mirror", "both", "none"],
                    help="how each part's hidden side is completed: each cross-section "
                         "reflected about its ridge (ridge, default), one vertical mirror "
-                        "plane (mirror), their union (both), or not at all (none)")
+                        "plane (mirror), their union (both), or not at all (none); with "
+                        "--table none and one cloud, the plane through the part's axis "
+                        "(see --hidden-side) unless none")
     p.add_argument("--normal-fit", choices=["quadric", "plane"],
                    help="the clouds' normals: of each point's local quadric (quadric, "
                         "default) or of its neighbours' plane (plane)")

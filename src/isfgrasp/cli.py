@@ -173,6 +173,11 @@ def _parser() -> argparse.ArgumentParser:
                        "--density)")
         p.add_argument("--density", type=float,
                        help=f"part density, kg/m^3 (default {d.density:g})")
+        p.add_argument("--hidden-side", choices=["mirror", "none"],
+                       help="a cloud seen from one viewpoint (--config viewpoint, or "
+                            "--viewpoint with --table none): its hidden side mirrored about "
+                            "the plane through the part's axis that faces the camera "
+                            f"(mirror), or planned on as seen (none) (default {d.hidden_side})")
         p.add_argument("--rank-by", choices=["hold", "fit"],
                        help="order: least holding force first, or least contact score "
                             f"first (default {d.rank_by})")
@@ -254,7 +259,7 @@ def _parser() -> argparse.ArgumentParser:
 _OPTION_FIELDS = {"samples": "samples", "clusters": "clusters", "seed": "seed",
                   "min_coverage": "min_coverage", "grip_force": "grip_force",
                   "friction": "friction", "mass": "object_mass", "density": "density",
-                  "rank_by": "rank_by"}
+                  "rank_by": "rank_by", "hidden_side": "hidden_side"}
 
 
 def _plan_config(args: argparse.Namespace, recorded: dict[str, Any] | None) -> Any:

@@ -138,6 +138,9 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
     from . import __version__
     from .settings import config_to_dict
 
+    observed = result.scene.prepared.observed
+    completed = 0 if observed is None else int(np.count_nonzero(~observed))
+
     def held(g: Grasp) -> bool:
         # the ranked grasps are executable; the cell's CellConfig.unheld="fallback" adds
         # ones that fail the hold check when none pass it
@@ -147,7 +150,8 @@ def grasps_document(result: PlanResult, gripper: Gripper, *, object_path: str | 
         "format": FORMAT,
         "isfgrasp_version": __version__,
         "object": {"path": object_path, "scale": float(scale),
-                   "frame": "object file coordinates after scale"},
+                   "frame": "object file coordinates after scale",
+                   "completed_points": completed},
         "gripper": {"name": gripper.name,
                     "path": None if gripper.path is None else str(Path(gripper.path).resolve()),
                     "builtin": builtin},

@@ -114,16 +114,22 @@ class PreparedObject:
     normals : (m, 3) float
         Unit normals pointing out of the object.
     spacing : float, metres
+    observed : (m,) bool or None
+        Which samples were seen; the others complete a cloud's hidden side
+        (:func:`isfgrasp.completion.complete_single_view`). ``None``: every sample was seen
+        (meshes, clouds planned as they are).
     """
 
     data: ObjectData
     points: Array
     normals: Array
     spacing: float
+    observed: NDArray[np.bool_] | None = None
 
     def __repr__(self) -> str:
-        return (f"PreparedObject({len(self.points)} points, spacing={self.spacing:g} m, "
-                f"from {self.data!r})")
+        unseen = "" if self.observed is None else f", {int((~self.observed).sum())} completed"
+        return (f"PreparedObject({len(self.points)} points{unseen}, spacing={self.spacing:g} "
+                f"m, from {self.data!r})")
 
 
 # ----------------------------------------------------------------------------- loading

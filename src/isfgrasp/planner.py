@@ -80,7 +80,16 @@ class PlanConfig:
     merge_angle_deg : float
         Grasps closer than both are duplicates; the better one is kept.
     viewpoint : (3,) float, optional
-        Camera position for orienting the normals of a point cloud.
+        Camera position of a point cloud seen from one viewpoint: its normals are turned
+        to face it, and its hidden side is completed as ``hidden_side`` says.
+    hidden_side : {"mirror", "none"}
+        A cloud with a ``viewpoint`` shows only its near side, and a finger closing across
+        the part lands on the far one. "mirror": the seen side reflected about the plane
+        through the part's axis that faces the camera is added behind it, the part taken to
+        be symmetric about that plane (:func:`isfgrasp.completion.complete_single_view`;
+        a warning says so); "none": planned on the seen points only. Meshes, and clouds
+        without a ``viewpoint``, are planned as they are. In the robot cell it applies to
+        a single view with no table (``--table none``).
     collision_spacing : float, metres
         Spacing of the dense mesh-surface samples tested against the link grids.
     orientation_candidates : int
@@ -138,6 +147,7 @@ class PlanConfig:
     merge_distance: float = 0.002
     merge_angle_deg: float = 10.0
     viewpoint: tuple[float, float, float] | None = None
+    hidden_side: str = "mirror"
     collision_spacing: float = 0.0008
     orientation_candidates: int = 4
     finger_spacing: float | None = 0.0012
@@ -316,8 +326,9 @@ class Planner:
         self._palm_cache: tuple[Collider, bytes, Array] | None = None
 
     def prepare(self, obj: ObjectData) -> Scene:
-        """Downsample, estimate normals, build the lookup and collision structures and
-        the k-means centres (once per object)."""
+        """Downsample, estimate normals (a cloud with ``config.viewpoint``: its hidden side
+        completed, see ``PlanConfig.hidden_side``), build the lookup and collision
+        structures and the k-means centres (once per object)."""
         cfg = self.config
         cfg.validate()
         announce_compile()
@@ -334,7 +345,15 @@ class Planner:
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))
-        mass, com = object_mass(obj, density=cfg.density, mass=cfg.object_mass)
+        weighed = obj
+        if obj.mesh is None and cfg.viewpoint is not None and cfg.hidden_side == "mirror":
+            from .completion import complete_single_view
+
+            prepared = complete_single_view(prepared, np.asarray(cfg.viewpoint, np.float64),
+                                            seed=cfg.seed)
+            if prepared.observed is not None:  # weighed as the hull of both sides' samples
+                weighed = ObjectData(obj.path, obj.scale, prepared.points, None, None)
+        mass, com = object_mass(weighed, density=cfg.density, mass=cfg.object_mass)
         return self.scene(prepared, mass=mass, com=com, t0=t0)
 
     def scene(self, prepared: PreparedObject, *, mass: float, com: Array,

@@ -49,6 +49,7 @@ PLAN_FIELDS: dict[str, Range] = {
     "merge_distance": ("float", 0.0, 1.0, True),
     "merge_angle_deg": ("float", 0.0, 180.0, True),
     "viewpoint": ("point?", -MAX_COORDINATE_M, MAX_COORDINATE_M, True),
+    "hidden_side": (("mirror", "none"), 0, 0, True),
     "collision_spacing": ("float", 1e-4, 0.05, True),
     "orientation_candidates": ("int", 1, 32, True),
     "finger_spacing": ("float?", 1e-4, 0.05, True),

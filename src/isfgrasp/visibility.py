@@ -92,6 +92,13 @@ class ViewDepth:
         return out
 
 
+    def shows(self, points: ArrayLike) -> NDArray[np.bool_]:
+        """Per point: whether it projects into a pixel that saw a surface (inside the
+        image, finite range). A point of the part projects inside its outline, so where the
+        view shows the whole part (a segmented cloud) a point outside it is not the part's."""
+        return np.isfinite(self.excess(points))
+
+
 @numba.njit(cache=True)
 def _excess(p, c, axes, lo, pitch, img, out):  # type: ignore[no-untyped-def]
     h, w = img.shape
