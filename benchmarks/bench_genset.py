@@ -173,8 +173,8 @@ def cmd_report(args: argparse.Namespace) -> None:
     share3m = good3m / len(mesh_rows) if mesh_rows else float("nan")
     lines += ["", f"Parts that fit and get such a grasp: {good3} / {len(fit_rows)} "
               f"({share3:.0%}); target >= 80 %: {'reached' if share3 >= 0.8 else 'NOT reached'}.",
-              f"Meshes only (a single-view scan shows no surface where the far finger "
-              f"lands): {good3m} / {len(mesh_rows)} ({share3m:.0%}).", ""]
+              f"Meshes only (a single-view scan's far side, where a finger lands, is "
+              f"completed, not seen): {good3m} / {len(mesh_rows)} ({share3m:.0%}).", ""]
     plan = [r["plan_s"] for r in base["rows"] if "plan_s" in r]
     if plan:
         lines += [f"Median {args.samples}-sample plan time over all pairs: "
