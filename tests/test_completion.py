@@ -193,3 +193,22 @@ def test_the_cell_completes_one_view_without_a_table_and_not_two() -> None:
     assert not (~observe(one, CellConfig(table="none", complete=False)).observed).any()
     two = one + [view_from_depth(render_depth(cyl, camera(210.0), noise_std=0.0003, seed=2))]
     assert not (~observe(two, CellConfig(table="none")).observed).any()
+
+
+def test_the_cells_file_of_one_view_without_a_table_names_its_completion(hand) -> None:
+    """The grasps file of that plan validates against the schema and says how the hidden
+    side was completed (``axis_mirror``), with the completed points counted per part."""
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    from isfgrasp.cell import cell_document, plan_cell
+
+    one = [view_from_depth(render_depth(cylinder(), camera(), noise_std=0.0003, seed=1))]
+    plan = plan_cell(hand, one, CellConfig(plan=PlanConfig(samples=6, seed=0), table="none"))
+    doc = cell_document(plan, hand, object_path=None, scale=1.0, sources=["view"])
+    schema = json.loads((Path(__file__).parents[1] / "docs" / "grasps.schema.json").read_text())
+    jsonschema.validate(doc, schema)
+    assert doc["scene"]["completion"] == "axis_mirror"
+    assert doc["scene"]["segments"][0]["completed_points"] > 300
