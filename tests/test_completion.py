@@ -212,3 +212,15 @@ def test_the_cells_file_of_one_view_without_a_table_names_its_completion(hand) -
     jsonschema.validate(doc, schema)
     assert doc["scene"]["completion"] == "axis_mirror"
     assert doc["scene"]["segments"][0]["completed_points"] > 300
+
+
+def test_a_scan_without_a_table_planned_with_the_table_found_says_to_give_none() -> None:
+    """A scan of a part alone, planned as a cell cloud with the table to be found: the
+    plane found is one of the part's own faces, so nothing lies above it; the error names
+    the fix (``--table none``), and with it the part is found and completed."""
+    from isfgrasp.errors import NoPartSeen
+
+    one = [view_from_depth(render_depth(cylinder(), camera(), noise_std=0.0003, seed=1))]
+    with pytest.raises(NoPartSeen, match="--table none"):
+        observe(one, CellConfig(table="auto"))
+    assert len(observe(one, CellConfig(table="none")).segments) == 1

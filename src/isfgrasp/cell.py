@@ -195,9 +195,13 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     if table is not None:
         keep = height(table, pts) > cfg.table_band
     if keep.sum() < cfg.min_segment_points:
-        raise NoPartSeen(f"only {int(keep.sum())} points lie above the table: the cloud "
+        found_it = isinstance(cfg.table, str) and cfg.table == "auto"
+        raise NoPartSeen(f"only {int(keep.sum())} points lie above the "
+                         f"{'table found in the cloud' if found_it else 'table'}: the cloud "
                          "shows no part.", path=_paths(views), field="points",
-                         fix="check the crop and the camera pose, or give --table.")
+                         fix="check the crop and the camera pose, or give --table A B C D"
+                         + ("; a cloud of a part with no table under it (a scan) takes "
+                            "--table none" if found_it else ""))
     obj_pts, obj_nrm, obj_view = pts[keep], nrm[keep], prep.view_index[keep]
     segs = segment(obj_pts, distance=cfg.segment_distance,
                    min_points=cfg.min_segment_points)
