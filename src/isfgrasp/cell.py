@@ -257,9 +257,11 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
                     "--completion none plans on the seen points only",
                     ", ".join(str(s["completed_points"]) for s in seg_info))
     if pc.object_mass is None:
-        log.warning("part masses estimated from the seen points at %g kg/m^3 (heights over "
-                    "the table: %s g); pass --mass if it is known",
-                    pc.density, ", ".join(f"{s['mass_kg'] * 1e3:.1f}" for s in seg_info))
+        how = ("heights over the table" if table is not None else
+               "convex hull of the seen and completed points")
+        log.warning("part masses estimated from the seen points at %g kg/m^3 (%s: %s g); "
+                    "pass --mass if it is known", pc.density, how,
+                    ", ".join(f"{s['mass_kg'] * 1e3:.1f}" for s in seg_info))
     return Observation(table, np.ascontiguousarray(np.concatenate(comp_p)),
                        np.ascontiguousarray(np.concatenate(comp_n)), np.concatenate(comp_l),
                        np.concatenate(observed), seg_info, seen, eyes, c_views)

@@ -190,7 +190,8 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
     s = doc["summary"]
     t = doc["timing"]
     segs = doc["scene"]["segments"]
-    print(f"{len(files)} input(s): {len(segs)} part(s) above the table, {s['samples']} samples, "
+    where = "above the table" if doc["scene"]["table"] is not None else "found"
+    print(f"{len(files)} input(s): {len(segs)} part(s) {where}, {s['samples']} samples, "
           f"{s['collision_free']} collision-free, {s['executable']} executable grasps "
           f"written to {args.output}" + (f" (picture: {args.image})" if args.image else ""))
     print(f"time: preprocess {t['preprocess_s'] * 1e3:.0f} ms, plan {t['plan_s'] * 1e3:.0f} ms")
