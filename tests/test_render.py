@@ -313,3 +313,36 @@ def test_import_is_light() -> None:
 
 def test_error_history_single_empty_run(tmp_path: Path) -> None:
     assert render.plot_error_history(tmp_path / "e.png", [np.zeros((0, 4))]).is_file()
+
+
+def test_a_three_finger_section_cuts_every_finger_across_the_approach() -> None:
+    """A hand of three fingers is cut across its approach through the contact centre:
+    every finger's patch profile shows, at the patches' own distance from the centre
+    (closed form: the patch centroids' distance from the contact centre, across the
+    approach), and the part's outline lies inside them."""
+    from matplotlib.figure import Figure
+
+    from isfgrasp._drawing import GraspGeometry, ObjectCache
+
+    hand = load_gripper(builtin_gripper_path("three-finger"))
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.011)
+    scene = Planner(hand, PlanConfig()).prepare(object_from_mesh(sphere))
+    q = hand.lower + 0.5 * (hand.upper - hand.lower)
+    T = np.eye(4)
+    T[:3, 3] = -hand.contact_center(q)
+    fit = FitResult(T, q, 0.0, True, 0, np.zeros((0, 4)))
+    grasp = Planner(hand, PlanConfig()).evaluate(scene, T, q, fit=fit)
+    geo = GraspGeometry(ObjectCache(scene, 3000), hand, grasp, 0.0015)
+    a = np.asarray(hand.approach, dtype=np.float64)
+    assert abs(abs(geo.section_normal @ a) - np.linalg.norm(a)) < 1e-9
+    ax = Figure().add_subplot()
+    render.render_section(ax, scene, hand, grasp)
+    thick = [c for c in ax.collections if np.asarray(c.get_linewidth()).max() > 2.0]
+    assert len(thick) == 3  # one patch profile per finger
+    c = hand.contact_centroids(grasp.joints) * 1e3
+    centre = c.mean(axis=0)
+    across = c - centre - np.outer((c - centre) @ a, a) / (a @ a)
+    expected = np.sort(np.linalg.norm(across, axis=1))
+    got = np.sort([np.linalg.norm(np.concatenate(p.get_segments()).mean(axis=0))
+                   for p in thick])
+    assert got == pytest.approx(expected, abs=1.5)

@@ -233,9 +233,18 @@ class GraspGeometry:
         self.object_g = apply_mm(self.object2gripper, cache.points)
         self.centre_g = gripper.contact_center(q) * 1e3
         side, self.view3d = gripper_view(gripper, q, self.object_g)
-        self.section_normal = side
         up = -np.asarray(gripper.approach, dtype=np.float64)
-        self.section_axes = (np.cross(up, side), up)
+        up = up / np.linalg.norm(up)
+        # two fingers: the plane of the closing axis and the approach, seen from ``side``;
+        # three or more: the plane across the approach, seen from the palm, where every
+        # finger meets it
+        self.across_approach = len(gripper.fingers) >= 3
+        if self.across_approach:
+            self.section_normal = up
+            self.section_axes = (side, np.cross(up, side))
+        else:
+            self.section_normal = side
+            self.section_axes = (np.cross(up, side), up)
         lo_g = np.min([m.bounds[0] for m in self.link_meshes_g.values()], axis=0)
         hi_g = np.max([m.bounds[1] for m in self.link_meshes_g.values()], axis=0)
         self.box = view_box(lo_g, hi_g, self.object_g)

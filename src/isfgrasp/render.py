@@ -12,7 +12,8 @@
   palm dark grey and fingers light, both translucent, contact patches red, dark where
   they lie within ``coverage_distance`` of the object (what the coverage percentages
   count); object parts wholly in front of the gripper are drawn faint;
-- under it a **section** through the contact centre across the jaw: object outline blue,
+- under it a **section** through the contact centre across the jaw (a hand with three or
+  more fingers: across its approach, seen from the palm): object outline blue,
   gripper outlines grey, patch profiles red (dark where touching). The gap between red
   and blue is the gap between finger and object, so this is where a reader checks that
   the fingers sit on the surface.
@@ -313,10 +314,11 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
     """Draw a 2-D section through the contact centre, across the jaw, into ``ax``.
 
     The plane holds the closing axis and the approach; it is seen from the same side as
-    the 3-D view of :func:`render_scene`, palm up. Object outline blue (a cloud: the
-    samples within one spacing of the plane), finger and palm outlines grey, contact
-    patch profiles red: the gap between red and blue is the gap between finger and
-    object. Axes are millimetres in the section plane (equal scaling).
+    the 3-D view of :func:`render_scene`, palm up. A hand with three or more fingers is cut
+    across its approach instead, seen from the palm, so that every finger shows. Object
+    outline blue (a cloud: the samples within one spacing of the plane), finger and palm
+    outlines grey, contact patch profiles red: the gap between red and blue is the gap
+    between finger and object. Axes are millimetres in the section plane (equal scaling).
     """
     from matplotlib.collections import LineCollection
 
@@ -330,6 +332,7 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
         return np.stack([d @ right, d @ up], axis=-1)
 
     labels: list[tuple[float, str]] = []
+    label_at: list[Array] = []
     plane_o = apply_mm(grasp.gripper2object, origin[None])[0] / 1e3
     normal_o = grasp.gripper2object[:3, :3] @ geo.section_normal
     obj = scene.data.mesh
@@ -351,6 +354,9 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
             patch_up.append(flat(seg).reshape(-1, 2)[:, 1])
             x = float(flat(seg)[..., 0].mean())
             labels.append((x, short_name(finger.link)))
+            # beside the patch, outwards from the contact centre (across the approach)
+            c = flat(seg).reshape(-1, 2).mean(axis=0)
+            label_at.append(c + 5.0 * c / max(float(np.linalg.norm(c)), 1e-6))
     if obj is not None:
         seg_o = section_segments(obj, normal_o, plane_o)  # object frame, metres
         if len(seg_o):
@@ -366,18 +372,34 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
     fz = [flat(section_segments(m, geo.section_normal, origin)).reshape(-1, 2)
           for n, m in geo.link_meshes_g.items() if n in geo.finger_links]
     pts = np.concatenate([p for p in fz if len(p)] or lims or [np.zeros((1, 2))])
-    top = max(float(np.concatenate(patch_up).max()) if patch_up else 0.0, 0.0)
-    lo = np.array([pts[:, 0].min() - 3.0, pts[:, 1].min() - 4.0])
-    hi = np.array([pts[:, 0].max() + 3.0, min(float(pts[:, 1].max()), top + 8.0) + 2.0])
+    if geo.across_approach:  # every finger's section and its name, all round
+        pts = np.concatenate([pts] + [p[None] for p in label_at])
+        lo, hi = pts.min(axis=0) - 3.0, pts.max(axis=0) + 3.0
+    else:  # from the fingertips to a little above the patches
+        top = max(float(np.concatenate(patch_up).max()) if patch_up else 0.0, 0.0)
+        lo = np.array([pts[:, 0].min() - 3.0, pts[:, 1].min() - 4.0])
+        hi = np.array([pts[:, 0].max() + 3.0, min(float(pts[:, 1].max()), top + 8.0) + 2.0])
     equal_limits(ax, lo, hi)
-    for x, name in labels:  # finger names under the fingertips
-        ax.text(x, ax.get_ylim()[0], name, ha="center", va="bottom", fontsize=7, color="0.3")
+    if geo.across_approach:  # finger names beside their patches
+        for (_, name), (x, y) in zip(labels, label_at, strict=True):
+            ax.text(x, y, name, ha="center", va="center", fontsize=7, color="0.3",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5})
+    else:
+        for x, name in labels:  # finger names under the fingertips
+            ax.text(x, ax.get_ylim()[0], name, ha="center", va="bottom", fontsize=7,
+                    color="0.3")
     ax.tick_params(labelsize=6, pad=1)
-    ax.set_xlabel("across the jaw [mm]", fontsize=7, labelpad=0)
-    ax.set_ylabel("towards palm [mm]", fontsize=7, labelpad=0)
+    if geo.across_approach:
+        ax.set_xlabel("across the hand [mm]", fontsize=7, labelpad=0)
+        ax.set_ylabel("seen from the palm [mm]", fontsize=7, labelpad=0)
+        what = "section across the approach"
+    else:
+        ax.set_xlabel("across the jaw [mm]", fontsize=7, labelpad=0)
+        ax.set_ylabel("towards palm [mm]", fontsize=7, labelpad=0)
+        what = "section through the contact centre"
     ax.grid(True, color="0.92", linewidth=0.6)
-    ax.set_title("section through the contact centre; dark red: patch within "
-                 f"{geo.coverage_distance * 1e3:.1f} mm", fontsize=7, pad=2)
+    ax.set_title(f"{what}; dark red: patch within {geo.coverage_distance * 1e3:.1f} mm",
+                 fontsize=7, pad=2)
 
 
 def plot_error_history(path: str | os.PathLike[str], histories: Sequence[ArrayLike], *,
