@@ -224,3 +224,32 @@ def test_a_scan_without_a_table_planned_with_the_table_found_says_to_give_none()
     with pytest.raises(NoPartSeen, match="--table none"):
         observe(one, CellConfig(table="auto"))
     assert len(observe(one, CellConfig(table="none")).segments) == 1
+
+
+def test_the_picture_draws_the_completed_side_apart_from_what_was_seen(hand) -> None:
+    """The overview of a scan's plan draws the completed points in their own colour, as
+    many as the scene marks unseen (up to the drawing's thinning), and says so in its
+    legend; with ``hidden_side="none"`` there is no such entry."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.figure import Figure
+
+    from isfgrasp import render
+    from isfgrasp._drawing import COMPLETED_RGB
+
+    def overview(hidden_side: str) -> tuple[list[str], int, int]:
+        _, _, scene, result = plan_scan(hand, hidden_side, samples=4)
+        ax = Figure().add_subplot(projection="3d", computed_zorder=False)
+        render.render_overview(ax, result, hand)
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        pale = sum(len(c.get_offsets()) for c in ax.collections
+                   if hasattr(c, "get_facecolor") and len(c.get_facecolor())
+                   and np.allclose(np.asarray(c.get_facecolor())[0, :3], to_rgb(COMPLETED_RGB)))
+        unseen = (0 if scene.prepared.observed is None
+                  else int(np.count_nonzero(~scene.prepared.observed)))
+        return labels, pale, unseen
+
+    labels, pale, unseen = overview("mirror")
+    assert "hidden side, completed (not seen)" in labels and "object, seen" in labels
+    assert unseen > 300 and pale == pytest.approx(unseen, rel=0.05)
+    labels, pale, unseen = overview("none")
+    assert "hidden side, completed (not seen)" not in labels and pale == 0 and unseen == 0

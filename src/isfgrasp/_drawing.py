@@ -34,6 +34,7 @@ Array = NDArray[np.float64]
 
 OBJECT_RGB = (0.42, 0.58, 0.80)
 CLOUD_RGB = (0.20, 0.36, 0.62)
+COMPLETED_RGB = (0.66, 0.72, 0.80)  # a cloud's completed hidden side: not seen
 GHOST_ALPHA = 0.22
 PALM_RGBA = (0.35, 0.36, 0.38, 0.55)
 FINGER_RGBA = (0.80, 0.84, 0.88, 0.45)
@@ -168,6 +169,10 @@ class ObjectCache:
                           if mesh is not None and self.mesh is not None else
                           1e3 * float(scene.prepared.spacing))
         self.points = np.asarray(scene.prepared.points) * 1e3  # surface samples, mm
+        observed = getattr(scene.prepared, "observed", None)
+        # which samples a camera saw (None: all); the others complete a hidden side
+        self.observed: NDArray[np.bool_] | None = (None if observed is None
+                                                   else np.asarray(observed, dtype=np.bool_))
         self._parts: dict[tuple[str, str], tuple[Array, NDArray[np.int64]]] = {}
 
     def part(self, key: tuple[str, str], mesh: trimesh.Trimesh) -> tuple[Array, NDArray[np.int64]]:
@@ -281,11 +286,15 @@ class GraspGeometry:
         rgba[np.min(v[faces] @ eye, axis=1) > front, 3] = GHOST_ALPHA
         return Drawable(v, faces, m.rgba, m.cull, face_rgba=rgba)
 
-    def cloud(self, lo: Array, hi: Array) -> Array | None:
+    def cloud(self, lo: Array, hi: Array) -> tuple[Array | None, NDArray[np.bool_] | None]:
+        """A cloud's points in the box, gripper frame, and which of them were seen
+        (``(None, None)`` for a mesh; the mask None when all were)."""
         if self.cache.mesh is not None:
-            return None
+            return None, None
         p = self.object_g
-        return p[np.all((p >= lo) & (p <= hi), axis=1)]
+        inside = np.all((p >= lo) & (p <= hi), axis=1)
+        seen = self.cache.observed
+        return p[inside], None if seen is None else seen[inside]
 
 
 def section_segments(mesh: trimesh.Trimesh, normal: Array, origin: Array) -> Array:
@@ -306,9 +315,11 @@ def contact_centre(gripper: Gripper, grasp: Grasp) -> Array:
     return np.asarray(G[:3, :3] @ c + G[:3, 3])
 
 
-def draw_triangles(ax: Any, parts: list[Drawable], view: View, cloud: Array | None) -> bool:
-    """All triangles as one depth-sorted collection, Lambert-shaded by the headlight;
-    returns whether a cloud was drawn."""
+def draw_triangles(ax: Any, parts: list[Drawable], view: View, cloud: Array | None,
+                   observed: NDArray[np.bool_] | None = None) -> bool:
+    """All triangles as one depth-sorted collection, Lambert-shaded by the headlight, and
+    the ``cloud`` (its points not ``observed`` paler: a completed hidden side); returns
+    whether a cloud was drawn."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     polys, colors = [], []
@@ -339,9 +350,14 @@ def draw_triangles(ax: Any, parts: list[Drawable], view: View, cloud: Array | No
                               linewidths=0.2, zorder=1)
         ax.add_collection3d(pc)
     if cloud is not None and len(cloud):
-        c = cloud[:: max(1, len(cloud) // 6000)]
-        ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=1.5, color=CLOUD_RGB, alpha=0.8,
-                   depthshade=False, linewidths=0, zorder=1)
+        step = max(1, len(cloud) // 6000)
+        seen = (np.ones(len(cloud), dtype=np.bool_) if observed is None
+                or len(observed) != len(cloud) else observed)
+        for mask, rgb in ((~seen, COMPLETED_RGB), (seen, CLOUD_RGB)):
+            c = cloud[mask][::step]
+            if len(c):
+                ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=1.5, color=rgb, alpha=0.8,
+                           depthshade=False, linewidths=0, zorder=1)
         return True
     return False
 

@@ -51,6 +51,7 @@ from ._drawing import (
     CENTRE_RGB,
     CLOUD_RGB,
     COLLIDE_RGBA,
+    COMPLETED_RGB,
     OBJECT_RGB,
     PATCH_RGBA,
     TOUCH_RGB,
@@ -202,7 +203,8 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
                 v = apply_mm(grasp.gripper2object, d.vertices) + bias
                 parts.append(Drawable(v, d.faces[touching], (*TOUCH_RGB, 1.0), cull=False))
     set_box(ax, lo, hi, view)
-    cloud = draw_triangles(ax, [cache.drawable(), *parts], view, cache.cloud())
+    cloud = draw_triangles(ax, [cache.drawable(), *parts], view, cache.cloud(),
+                           cache.observed)
     bad = [g for g in result.samples if not g.collision_free]
     if bad:
         c = np.array([contact_centre(gripper, g) for g in bad]) * 1e3
@@ -222,9 +224,12 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
         ax.text(*tip, f"{i + 1}", fontsize=9, fontweight="bold", color="black", zorder=6,
                 ha="center", va="center",
                 bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": "black", "lw": 0.8})
+    completed = bool(cloud and cache.observed is not None and not cache.observed.all())
     handles = [
         Line2D([], [], color=CLOUD_RGB if cloud else OBJECT_RGB, marker="." if cloud else "s",
-               linestyle="", label="object"),
+               linestyle="", label="object" if not completed else "object, seen"),
+        *([Line2D([], [], color=COMPLETED_RGB, marker=".", linestyle="",
+                  label="hidden side, completed (not seen)")] if completed else []),
         Line2D([], [], color=CENTRE_RGB, marker="o", linestyle="", markersize=6,
                label=f"k-means start centres ({len(k)})"),
         Line2D([], [], color=COLLIDE_RGBA, marker="x", linestyle="",
@@ -279,7 +284,7 @@ def render_scene(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp | None = 
         v = View.from_angles(*(view or (22.0, -58.0, 0.0)))
         lo, hi = cache.bounds()
         set_box(ax, lo, hi, v)
-        draw_triangles(ax, [cache.drawable()], v, cache.cloud())
+        draw_triangles(ax, [cache.drawable()], v, cache.cloud(), cache.observed)
         style_axes(ax, ("x", "y", "z"))
         return
     geo = _geometry or GraspGeometry(ObjectCache(scene, max_faces), gripper, grasp,
@@ -290,7 +295,7 @@ def render_scene(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp | None = 
     bias = v.eye * 2.0 * geo.cache.face_size  # see render_overview
     patches = [dataclasses.replace(d, vertices=d.vertices + bias) for d in geo.patches]
     draw_triangles(ax, [geo.object_drawable(lo, hi, v.eye), *geo.links, *patches], v,
-          geo.cloud(lo, hi))
+                   *geo.cloud(lo, hi))
     names = [short_name(f.link) for f in gripper.fingers]
     cov = "  ".join(f"{n} {c:.0%}" for n, c in zip(names, grasp.coverage, strict=True))
     head = f"#{rank}   " if rank is not None else ""
@@ -367,7 +372,11 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
         p = geo.object_g
         near = np.abs((p - origin) @ geo.section_normal) <= 1e3 * scene.prepared.spacing
         q = flat(np.repeat(p[near][:, None, :], 2, axis=1))[:, 0]
-        ax.scatter(q[:, 0], q[:, 1], s=2, color=OBJECT_RGB, zorder=2)
+        seen = (np.ones(len(q), dtype=np.bool_) if geo.cache.observed is None
+                else geo.cache.observed[near])
+        for mask, rgb in ((~seen, COMPLETED_RGB), (seen, OBJECT_RGB)):
+            if mask.any():
+                ax.scatter(q[mask, 0], q[mask, 1], s=2, color=rgb, zorder=2)
     # the fingers from their tips to a little above the patches, equal scaling
     fz = [flat(section_segments(m, geo.section_normal, origin)).reshape(-1, 2)
           for n, m in geo.link_meshes_g.items() if n in geo.finger_links]
