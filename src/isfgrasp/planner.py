@@ -25,13 +25,21 @@ from ._progress import Ticker, announce_compile
 from .collision import Collider, most_clear_block
 from .errors import InputError, ObjectFormatError
 from .fitting import FingerSet, FitConfig, FitResult, ObjectIndex, finger_set, index_object, isf
-from .frames import random_rotations
+from .frames import exp_so3, random_rotations
 from .hold import GRAVITY, Contacts, finger_contacts, mass_properties, required_grip_force
 from .objects import ObjectData, PreparedObject, check_scale, prepare_object
 from .quality import SurfaceDistance, contact_summary, fit_statistics, settle
 from .sampling import RegretSampler, kmeans_centres, start_pose
 from .score import contact_score
-from .search import aligned_rotations, local_axes, patch_axis, perturbed_start
+from .search import (
+    aligned_rotations,
+    finger_normal_angles,
+    local_axes,
+    matched_rotation,
+    matched_starts,
+    patch_axis,
+    perturbed_start,
+)
 from .validate import MAX_OBJECT_EXTENT_M
 
 if TYPE_CHECKING:
@@ -131,6 +139,11 @@ class PlanConfig:
         seed of the sampled cluster (:mod:`isfgrasp.seeds`: the jaw across the part along
         a surface normal, the patch's axis along the part's local axis); each seed is
         also evaluated as it is and the better of it and its ISF result kept.
+    matched_starts : float
+        Two fingers, no constraints: share of the fresh starts (those not local) that turn
+        the fingers so that their contact normals meet the part's normals near the
+        cluster head on (:func:`isfgrasp.search.matched_starts`: a V across an edge, a
+        groove along a rod), the contact centre in the middle of the part's slab there.
     """
 
     samples: int = 60
@@ -163,6 +176,7 @@ class PlanConfig:
     local_starts: float = 0.3
     refit: bool = False
     seed_starts: float = 0.0
+    matched_starts: float = 0.0
 
     @property
     def max_hold_force(self) -> float:
@@ -502,6 +516,24 @@ class Planner:
         world = np.concatenate([palm @ T[:3, :3].T + T[:3, 3] for T in poses])
         return poses[most_clear_block(scene.index, world, len(poses))]
 
+    def _matched_start(self, scene: Scene, cands: list[tuple[Array, Array, Array]],
+                       contact_centre: Array, q0: Array, rng: np.random.Generator,
+                       centre: Array, fallback: Array) -> Array:
+        """Of the matched orientations ``(axis, rotation, middle)``, each turned about its
+        axis by up to 5 degrees at random and put at its slab's middle, the start whose
+        palm lies farthest outside the object (the random orientations when none)."""
+        if not cands:
+            return self._pick_start(scene, centre, fallback, contact_centre, q0)
+        poses = [start_pose(middle, exp_so3(a * np.radians(5.0) * (2.0 * rng.random() - 1.0))
+                            @ R, contact_centre) for a, R, middle in cands]
+        if len(poses) == 1:
+            return poses[0]
+        palm = self._palm_points(scene, q0)
+        if not len(palm):
+            return poses[0]
+        world = np.concatenate([palm @ T[:3, :3].T + T[:3, 3] for T in poses])
+        return poses[most_clear_block(scene.index, world, len(poses))]
+
     def _palm_points(self, scene: Scene, q0: Array) -> Array:
         """The collider's guard samples of the links that carry no contact patch, in the
         gripper's base frame at joints ``q0`` (remembered per collider and joints)."""
@@ -539,13 +571,18 @@ class Planner:
         ticker = Ticker("planning: sample", cfg.samples)
         rng_s = np.random.default_rng([cfg.seed, 1])  # the paper's draws stay as they were
         rng_c = np.random.default_rng([cfg.seed, 3])  # the constraints' own starts
-        searching = cfg.axis_starts > 0 or cfg.local_starts > 0
+        matching = cfg.matched_starts > 0 and self.constraints is None
+        searching = cfg.axis_starts > 0 or cfg.local_starts > 0 or matching
         patch = patch_axis(g, q0) if searching else None
         closing = g.closing_axis(q0) if patch is not None else None
         radius = 0.5 * max(g.width(g.lower), g.width(g.upper)) + 0.005
         axes = ([local_axes(scene.prepared.points, c, radius) for c in scene.centres]
                 if patch is not None else [])
         best: dict[int, Grasp] = {}
+        rng_m = np.random.default_rng([cfg.seed, 5])  # the matched starts' own draws
+        matched: dict[int, list[tuple[Array, Array, Array]]] = {}
+        angles = (finger_normal_angles(g, q0, closing, patch)
+                  if matching and closing is not None and patch is not None else None)
         for i in range(cfg.samples):
             ticker.tick(i, f"{sum(r.collision_free for r in records)} collision-free")
             k = sampler.choose()
@@ -560,6 +597,16 @@ class Planner:
                 c_obj = b.gripper2object[:3, :3] @ g.contact_center(b.joints) \
                     + b.gripper2object[:3, 3]
                 start = perturbed_start(b.gripper2object, closing, patch, c_obj, rng_s)
+            elif (angles is not None and closing is not None and patch is not None
+                  and rng_m.random() < cfg.matched_starts):
+                if k not in matched:  # the best four within 0.7 of the best score
+                    cands = matched_starts(scene.prepared.points, scene.prepared.normals,
+                                           scene.centres[k], radius, *angles)
+                    top = cands[0][0] if cands else 0.0
+                    matched[k] = [(a, matched_rotation(a, c, closing, patch), m)
+                                  for score, _, a, c, m in cands[:4] if score >= 0.7 * top]
+                start = self._matched_start(scene, matched[k], centre0, q0, rng_m,
+                                            scene.centres[k], rotations[i])
             elif (closing is not None and patch is not None and v < cfg.axis_starts
                   and self.constraints is None):  # a cell's approach cone draws its own
                 rots = aligned_rotations(axes[k], closing, patch, rng_s)

@@ -1,6 +1,6 @@
 """Where the planner spends its ISF starts beyond the paper's uniform random orientation.
 
-Two kinds of start, both inside the cluster that Alg. 3's regret (learning from the
+Three kinds of start, all inside the cluster that Alg. 3's regret (learning from the
 contact score) picks:
 
 - **Axis-aligned orientations.** A shaped finger mates where the part's local shape runs
@@ -15,6 +15,11 @@ contact score) picks:
   touches with every finger, later starts in that cluster begin from that grasp's pose
   moved a little (a rotation about the closing axis and the approach axis, a shift along
   the patch axis), the jaw reopened: ISF is local, and the good fits are narrow.
+- **Matched starts** (:func:`matched_starts`). The fingers turned about a candidate axis
+  of the part near the cluster (its local principal axes, and the direction along which
+  its normals vary least) to where their contact normals meet the part's normals head on
+  most: the histograms of both normals' angles about the axis overlap most. This is the
+  turn that sets a box's edge into a V, which a random orientation rarely draws.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ from .frames import exp_so3
 if TYPE_CHECKING:
     from .gripper import Gripper
 
-__all__ = ["patch_axis", "local_axes", "aligned_rotations", "perturbed_start"]
+__all__ = ["patch_axis", "local_axes", "aligned_rotations", "perturbed_start",
+           "finger_normal_angles", "matched_starts", "matched_rotation"]
 
 Array = NDArray[np.float64]
 
@@ -62,7 +68,7 @@ def patch_axis(gripper: Gripper, q: Array) -> Array | None:
 def local_axes(points: Array, centre: Array, radius: float) -> Array:
     """``(3, 3)`` principal axes (columns, major first) of the samples within ``radius``
     of ``centre`` (at least the 20 nearest)."""
-    d = np.linalg.norm(points - centre, axis=1)
+    d = np.sqrt(np.einsum("ij,ij->i", points - centre, points - centre))
     near = d <= radius
     if near.sum() < 20:
         near = np.argsort(d)[:20]
@@ -108,3 +114,95 @@ def perturbed_start(gripper2object: Array, closing: Array, patch: Array, centre:
     out[:3, :3] = M @ R
     out[:3, 3] = M @ (T[:3, 3] - centre) + centre + a * shift * rng.standard_normal()
     return out
+
+
+def finger_normal_angles(gripper: Gripper, q: Array, closing: Array, patch: Array
+                         ) -> tuple[Array, Array]:
+    """Every finger's contact normals in the base frame as angles about ``patch``, measured
+    from ``closing`` towards ``patch x closing``, with weights ``1 - (n . patch)^2`` (how
+    much of each normal lies across the patch axis)."""
+    third = np.cross(patch, closing)
+    poses = gripper.table.link_poses(q)
+    ang, wt = [], []
+    for f in gripper.fingers:
+        n = np.asarray(f.normals) @ poses[f.link_index][:3, :3].T
+        ang.append(np.arctan2(n @ third, n @ closing))
+        wt.append(np.clip(1.0 - (n @ patch) ** 2, 0.0, 1.0))
+    return np.concatenate(ang), np.concatenate(wt)
+
+
+def _angle_histogram(angles: Array, weights: Array, bins: int) -> Array:
+    idx = np.floor(np.mod(angles, 2 * np.pi) / (2 * np.pi) * bins).astype(np.int64) % bins
+    h = np.bincount(idx, weights=weights, minlength=bins)
+    return np.asarray(h / max(float(weights.sum()), 1e-12))
+
+
+def _smooth(h: Array) -> Array:
+    return np.asarray(0.5 * h + 0.25 * (np.roll(h, 1) + np.roll(h, -1)))
+
+
+def matched_starts(points: Array, normals: Array, centre: Array, radius: float,
+                   finger_angles: Array, finger_weights: Array, *, bins: int = 72
+                   ) -> list[tuple[float, float, Array, Array, Array]]:
+    """Orientations that set the fingers' normals against the part's near ``centre``.
+
+    For each candidate axis (the three principal axes of the samples within ``radius``
+    and the direction along which their normals vary least, both signs), the samples in
+    the slab across that axis through ``centre`` (half-width ``radius / 2``, within
+    ``2 radius`` of the axis line) give a histogram of their normals' angles about it;
+    it is compared with the histogram of the fingers' normal angles (turned by pi: a finger
+    normal meets the surface normal head on) at every turn about the axis by their
+    intersection (the share of the fingers' normals that find surface normals in their
+    bin; a uniform spread, as on a cylinder along its axis, matches a groove's arc, two
+    spikes, as across it, do not). Returned: ``(score, axis, closing direction, middle)``
+    per axis, the closing direction at the peak and the slab's centroid
+    moved along the axis to ``centre``, best first; ``score`` is that intersection at the
+    peak (both histograms smoothed over neighbouring bins), 0 to 1."""
+    d = np.sqrt(np.einsum("ij,ij->i", points - centre, points - centre))
+    near = d <= radius
+    if near.sum() < 20:
+        near = np.argsort(d)[:20]
+    x = points[near] - points[near].mean(axis=0)
+    _, v = np.linalg.eigh(x.T @ x)
+    nn = normals[near]
+    _, vn = np.linalg.eigh(nn.T @ nn)
+    axes = [v[:, 2], v[:, 1], v[:, 0], vn[:, 0]]
+    hf = _smooth(_angle_histogram(finger_angles + np.pi, finger_weights, bins))
+    turns = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [k, j] = j + k
+    rel = points - centre
+    rel2 = np.einsum("ij,ij->i", rel, rel)
+    out: list[tuple[float, float, Array, Array, Array]] = []
+    for a0 in axes:
+        for s in (1.0, -1.0):
+            a = s * a0 / np.linalg.norm(a0)
+            along = rel @ a
+            slab = (np.abs(along) <= 0.5 * radius) & (rel2 - along**2 <= 4 * radius**2)
+            if slab.sum() < 20:
+                continue
+            u = np.cross(a, [1.0, 0.0, 0.0])
+            if np.linalg.norm(u) < 0.3:
+                u = np.cross(a, [0.0, 1.0, 0.0])
+            u /= np.linalg.norm(u)
+            w_ = np.cross(a, u)
+            n = normals[slab]
+            th = np.arctan2(n @ w_, n @ u)
+            hs = _smooth(_angle_histogram(th, np.clip(1.0 - (n @ a) ** 2, 0.0, 1.0), bins))
+            # overlap[k]: histogram intersection of the fingers turned by k bins
+            overlap = np.minimum(hf[None, :], hs[turns]).sum(axis=1)
+            k = int(np.argmax(overlap))
+            phi = 2 * np.pi * k / bins
+            closing_dir = np.cos(phi) * u + np.sin(phi) * w_
+            middle = points[slab].mean(axis=0)
+            middle = middle + a * ((centre - middle) @ a)
+            out.append((float(overlap[k]), float(overlap[k] - overlap.mean()), a, closing_dir,
+                        middle))
+    out.sort(key=lambda t: -t[0])
+    return out
+
+
+def matched_rotation(axis: Array, closing_dir: Array, closing: Array, patch: Array) -> Array:
+    """``(3, 3)`` base-to-object rotation taking ``patch`` onto ``axis`` and ``closing``
+    onto ``closing_dir`` (both unit, perpendicular)."""
+    base = np.stack([patch, closing, np.cross(patch, closing)], axis=1)
+    tgt = np.stack([axis, closing_dir, np.cross(axis, closing_dir)], axis=1)
+    return np.asarray(tgt @ base.T)

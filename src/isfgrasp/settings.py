@@ -63,6 +63,7 @@ PLAN_FIELDS: dict[str, Range] = {
     "score_truncation": ("float", 0.0, 0.05, False),
     "axis_starts": ("float", 0.0, 1.0, True),
     "local_starts": ("float", 0.0, 1.0, True),
+    "matched_starts": ("float", 0.0, 1.0, True),
     "refit": ("bool", 0, 0, True),
     "seed_starts": ("float", 0.0, 1.0, True),
 }
