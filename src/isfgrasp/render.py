@@ -308,9 +308,22 @@ def render_scene(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp | None = 
     ax.set_yticks([])  # seen end-on: its ticks would pile up
     ax.set_xlabel("")  # the x ticks end up at the top, under the title
     ax.set_ylabel("")
-    ax.text2D(0.0, 0.0, "gripper frame, mm: z = approach (palm up), x = closing;\n"
+    axes = f"approach {_axis_name(np.asarray(gripper.approach, dtype=np.float64))} (palm up)"
+    if len(gripper.fingers) == 2:
+        axes += f", closing {_axis_name(gripper.closing_axis(grasp.joints))}"
+    ax.text2D(0.0, 0.0, f"gripper frame, mm: {axes};\n"
               "object parts in front of the gripper faint",
               transform=ax.transAxes, fontsize=6.5, color="0.35")
+
+
+def _axis_name(v: Array) -> str:
+    """A direction of the gripper frame in words: ``+z`` when it lies within 2 degrees of
+    a frame axis, else its rounded components."""
+    v = v / max(float(np.linalg.norm(v)), 1e-12)
+    i = int(np.argmax(np.abs(v)))
+    if abs(v[i]) >= math.cos(math.radians(2.0)):
+        return f"{'+' if v[i] > 0 else '-'}{'xyz'[i]}"
+    return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"
 
 
 def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
