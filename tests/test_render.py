@@ -350,15 +350,13 @@ def test_a_three_finger_section_cuts_every_finger_across_the_approach() -> None:
 
 def test_the_grasp_panel_names_the_grippers_own_axes(gripper: Gripper,
                                                      bar_scene: Scene) -> None:
-    """The caption names the approach and the closing axis as the gripper file and the
+    """The caption names the approach and the jaw's axis as the gripper file and the
     fingers give them (groove-r10: approach +z, fingers apart along x), and an axis off
     the frame's by its components."""
     from matplotlib.figure import Figure
 
     ax = Figure().add_subplot(projection="3d")
     render.render_scene(ax, bar_scene, gripper, hand_grasp(gripper, bar_scene), rank=1)
-    c = gripper.closing_axis(np.array([0.0078]))
-    x = "+x" if c[0] > 0 else "-x"
-    assert any(f"approach +z (palm up), closing {x};" in t.get_text() for t in ax.texts)
+    assert any("approach +z (palm up), jaw along x;" in t.get_text() for t in ax.texts)
     assert render._axis_name(np.array([0.0, 0.6, 0.8])) == "(0.00, 0.60, 0.80)"
     assert render._axis_name(np.array([0.0, -0.02, -1.0])) == "-z"

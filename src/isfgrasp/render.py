@@ -310,7 +310,7 @@ def render_scene(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp | None = 
     ax.set_ylabel("")
     axes = f"approach {_axis_name(np.asarray(gripper.approach, dtype=np.float64))} (palm up)"
     if len(gripper.fingers) == 2:
-        axes += f", closing {_axis_name(gripper.closing_axis(grasp.joints))}"
+        axes += f", jaw along {_axis_name(gripper.closing_axis(grasp.joints)).lstrip('+-')}"
     ax.text2D(0.0, 0.0, f"gripper frame, mm: {axes};\n"
               "object parts in front of the gripper faint",
               transform=ax.transAxes, fontsize=6.5, color="0.35")
