@@ -508,13 +508,7 @@ class Planner:
         poses = [start_pose(centre, R, contact_centre) for R in rotations]
         if self.constraints is not None:
             poses = [self.constraints.place_start(T, q0) for T in poses]
-        if len(poses) == 1:
-            return poses[0]
-        palm = self._palm_points(scene, q0)
-        if not len(palm):
-            return poses[0]
-        world = np.concatenate([palm @ T[:3, :3].T + T[:3, 3] for T in poses])
-        return poses[most_clear_block(scene.index, world, len(poses))]
+        return self._clearest(scene, poses, q0)
 
     def _matched_start(self, scene: Scene, cands: list[tuple[Array, Array, Array]],
                        contact_centre: Array, q0: Array, rng: np.random.Generator,
@@ -526,6 +520,11 @@ class Planner:
             return self._pick_start(scene, centre, fallback, contact_centre, q0)
         poses = [start_pose(middle, exp_so3(a * np.radians(5.0) * (2.0 * rng.random() - 1.0))
                             @ R, contact_centre) for a, R, middle in cands]
+        return self._clearest(scene, poses, q0)
+
+    def _clearest(self, scene: Scene, poses: list[Array], q0: Array) -> Array:
+        """The pose whose palm (the links that carry no contact patch) lies farthest
+        outside the object."""
         if len(poses) == 1:
             return poses[0]
         palm = self._palm_points(scene, q0)

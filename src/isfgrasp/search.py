@@ -68,13 +68,17 @@ def patch_axis(gripper: Gripper, q: Array) -> Array | None:
 def local_axes(points: Array, centre: Array, radius: float) -> Array:
     """``(3, 3)`` principal axes (columns, major first) of the samples within ``radius``
     of ``centre`` (at least the 20 nearest)."""
-    d = np.sqrt(np.einsum("ij,ij->i", points - centre, points - centre))
-    near = d <= radius
-    if near.sum() < 20:
-        near = np.argsort(d)[:20]
+    near = _near(points, centre, radius)
     x = points[near] - points[near].mean(axis=0)
-    w, v = np.linalg.eigh(x.T @ x)
+    _, v = np.linalg.eigh(x.T @ x)
     return np.asarray(v[:, ::-1])
+
+
+def _near(points: Array, centre: Array, radius: float) -> NDArray[np.int64]:
+    """Indices of the samples within ``radius`` of ``centre`` (at least the 20 nearest)."""
+    d = np.sqrt(np.einsum("ij,ij->i", points - centre, points - centre))
+    near = np.flatnonzero(d <= radius)
+    return near if len(near) >= 20 else np.argsort(d)[:20]
 
 
 def aligned_rotations(axes: Array, closing: Array, patch: Array, rng: np.random.Generator,
@@ -158,15 +162,10 @@ def matched_starts(points: Array, normals: Array, centre: Array, radius: float,
     per axis, the closing direction at the peak and the slab's centroid
     moved along the axis to ``centre``, best first; ``score`` is that intersection at the
     peak (both histograms smoothed over neighbouring bins), 0 to 1."""
-    d = np.sqrt(np.einsum("ij,ij->i", points - centre, points - centre))
-    near = d <= radius
-    if near.sum() < 20:
-        near = np.argsort(d)[:20]
-    x = points[near] - points[near].mean(axis=0)
-    _, v = np.linalg.eigh(x.T @ x)
-    nn = normals[near]
+    v = local_axes(points, centre, radius)
+    nn = normals[_near(points, centre, radius)]
     _, vn = np.linalg.eigh(nn.T @ nn)
-    axes = [v[:, 2], v[:, 1], v[:, 0], vn[:, 0]]
+    axes = [v[:, 0], v[:, 1], v[:, 2], vn[:, 0]]
     hf = _smooth(_angle_histogram(finger_angles + np.pi, finger_weights, bins))
     turns = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [k, j] = j + k
     rel = points - centre
