@@ -123,3 +123,25 @@ def test_files_are_written_with_the_mode_open_would_give(tmp_path: Path) -> None
     p.chmod(0o600)
     atomic_write_text(p, "{}")  # replacing a file keeps its mode
     assert p.stat().st_mode & 0o777 == 0o600
+
+
+def test_objects_with_fewer_samples_than_a_fit_needs_exit_2_naming_the_file(
+        tmp_path: Path, part: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A fit keeps at most one pair per object sample (duplicates are dropped) and needs
+    # FitConfig.min_pairs of them, so an object with fewer samples can never be grasped:
+    # a 5-point cloud (points 10 mm apart, all kept at the 1.5 mm spacing), and the
+    # capsule read in the wrong units (0.05 mm across: one sample).
+    from isfgrasp.fitting import FitConfig
+
+    five = tmp_path / "five.xyz"
+    np.savetxt(five, np.random.default_rng(0).normal(size=(5, 3)) * 0.01)
+    assert 5 < FitConfig().min_pairs
+    out = tmp_path / "never.json"
+    cases = [([str(five)], "five.xyz", "5"), ([str(part), "--scale", "1e-6"], part.name, "units")]
+    for argv, name, hint in cases:
+        assert main(["plan", *argv, "--gripper", "flat", "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err[-1].startswith("isfgrasp: error: ") and name in err[-1], err
+        assert hint in err[-1], err
+        assert not out.exists()
+

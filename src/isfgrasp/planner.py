@@ -359,6 +359,12 @@ class Planner:
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))
+        if len(prepared.points) < cfg.fit.min_pairs:  # a fit keeps one pair per sample
+            raise ObjectFormatError(
+                f"the object gives {len(prepared.points)} surface samples at the "
+                f"{cfg.spacing * 1e3:g} mm spacing; a fit needs at least {cfg.fit.min_pairs} "
+                "(fit.min_pairs).", path=obj.path, field="points",
+                fix=(hint or "give a denser cloud: a few hundred points over the part") + ".")
         weighed = obj
         if obj.mesh is None and cfg.viewpoint is not None and cfg.hidden_side == "mirror":
             from .completion import complete_single_view
