@@ -145,3 +145,24 @@ def test_objects_with_fewer_samples_than_a_fit_needs_exit_2_naming_the_file(
         assert hint in err[-1], err
         assert not out.exists()
 
+
+def test_camera_cloud_with_nan_pixels_names_the_camera_path_and_that_fix_works(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # isfgrasp's own camera writes organised clouds with NaN where no ray hit, as PCL
+    # does; plain `plan` refuses them, and the fix it names must be one that works here
+    import isfgrasp.camera as ic
+
+    box = trimesh.creation.box(extents=[0.02, 0.03, 0.04])
+    cam = ic.orbit_camera(target=(0, 0, 0), distance=0.15, elevation_deg=40, azimuth_deg=20,
+                          width=160, height=120)
+    pcd = tmp_path / "view.pcd"
+    ic.write_view(pcd, ic.render_depth([box], cam))
+    out = tmp_path / "g.json"
+    assert main(["plan", str(pcd), "--gripper", "flat", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "view.pcd" in err[0] and "NaN" in err[0], err
+    assert "--table none" in err[0], err
+    assert not out.exists()
+    assert main(["plan", str(pcd), "--gripper", "flat", "--table", "none", "--samples", "4",
+                 "-o", str(out)]) == 0
+    assert read_grasps(out)["format"].startswith("isfgrasp.grasps/")

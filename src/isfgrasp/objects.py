@@ -167,11 +167,11 @@ def load_object(
     input_file(path, error=ObjectFormatError, fix="check the path to the object file.")
     suffix = path.suffix.lower()
     if suffix == ".pcd":
-        return object_from_points(*pio.read_pcd(path), scale=factor, path=path)
+        return _cloud_from_file(pio.read_pcd(path), factor, path)
     if suffix in (".xyz", ".txt"):
-        return object_from_points(*pio.read_xyz(path), scale=factor, path=path)
+        return _cloud_from_file(pio.read_xyz(path), factor, path)
     if suffix == ".npy":
-        return object_from_points(*pio.read_npy(path), scale=factor, path=path)
+        return _cloud_from_file(pio.read_npy(path), factor, path)
     if suffix not in MESH_SUFFIXES:
         raise ObjectFormatError(
             f"unknown file type {suffix or '(no extension)'!r}.", path=path,
@@ -194,14 +194,33 @@ def load_object(
         if raw is None:
             raise ObjectFormatError("trimesh gave no raw PLY data for this point cloud.",
                                     path=path, fix="save the cloud as .xyz or .npy.")
-        return object_from_points(*pio.cloud_from_ply_raw(raw, path), scale=factor,
-                                  path=path)
+        return _cloud_from_file(pio.cloud_from_ply_raw(raw, path), factor, path)
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise ObjectFormatError(
             f"{suffix} is a mesh format but the file has no faces (trimesh read a "
             f"{type(loaded).__name__}).", path=path, field="faces",
             fix="for a point cloud use .ply without faces, .pcd, .xyz or .npy.")
     return object_from_mesh(loaded, scale=factor, path=path)
+
+
+def _cloud_from_file(cloud: pio.Cloud, factor: float, path: Path) -> ObjectData:
+    """:func:`object_from_points` of a cloud read from ``path``. Non-finite points are
+    refused with a fix for the file's user: depth cameras (and isfgrasp's own) write NaN
+    where a pixel saw nothing, and the camera path (:func:`isfgrasp.views.load_view`,
+    ``plan`` with ``--table``) drops those."""
+    points = np.asarray(cloud[0])
+    if points.ndim == 2 and points.shape[1] == 3 and points.dtype.kind == "f":
+        bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+        if len(bad):
+            raise ObjectFormatError(
+                f"{len(bad)} of {len(points)} rows are NaN or infinite (the first at index "
+                f"{bad[0]}), as a depth camera writes pixels that saw nothing.", path=path,
+                field="points",
+                fix="plan it as a camera view, which drops them: add --table auto (a table "
+                    "in view) or --table none (a part on its own), with --viewpoint X Y Z "
+                    "if the file records no viewpoint (Python: isfgrasp.views.load_view); "
+                    "or remove those rows from the file.")
+    return object_from_points(*cloud, scale=factor, path=path)
 
 
 def object_from_mesh(
