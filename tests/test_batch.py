@@ -424,3 +424,19 @@ def test_design_parameters_and_score():
     assert design_score(row, simulate=True) == 0.0
     assert design_score({**row, "best_fit_error_mm": 3.0}, simulate=False) == 0.0
     assert design_score({**row, "executable": 0}, simulate=False) == 0.0
+
+
+def test_local_cluster_keeps_dask_info_lines_off_the_users_terminal(caplog):
+    # `isfgrasp batch` printed some twenty INFO lines of distributed's scheduler and nanny
+    # (scheduler address, workers registered, closing) at the default verbosity; only
+    # warnings of other libraries belong there (-v is for isfgrasp's own progress)
+    import logging
+
+    from isfgrasp.batch import local_cluster
+
+    with caplog.at_level(logging.INFO):
+        cluster = local_cluster(1)
+        cluster.close()
+    noise = [r for r in caplog.records
+             if r.name.startswith("distributed") and r.levelno < logging.WARNING]
+    assert not noise, [f"{r.name}: {r.getMessage()}" for r in noise[:5]]

@@ -320,6 +320,12 @@ def local_cluster(workers: int) -> Any:
         from distributed import LocalCluster
     except ImportError:
         raise MissingExtraError("batch", "distributed") from None
+    # silence_logs turns down only distributed's own stream handlers; its loggers (level
+    # INFO from dask's config) still pass scheduler and nanny chatter to the caller's
+    # handlers, e.g. the command line's, which printed it at the default verbosity
+    quiet = logging.getLogger("distributed")
+    if quiet.getEffectiveLevel() < logging.WARNING:
+        quiet.setLevel(logging.WARNING)
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                         dashboard_address=":0", silence_logs=logging.WARNING,
                         env=dict(SINGLE_THREAD_ENV))
