@@ -269,6 +269,22 @@ def box_stl(tmp_path: Path) -> Path:
     return p
 
 
+def test_cli_part_in_mm_read_as_metres_is_one_line(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str],
+                                                   caplog: pytest.LogCaptureFixture) -> None:
+    # 30 x 20 x 10 mm written in millimetres: read as metres it is 30 m across, over the
+    # size limit; the error carries the units hint, and no warning repeats it
+    p = tmp_path / "box_mm.stl"
+    trimesh.creation.box(extents=(30.0, 20.0, 10.0)).export(p)
+    out = tmp_path / "g.json"
+    code = main(["plan", str(p), "--gripper", "flat", "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not out.exists()
+    assert len(err) == 1 and "30 m across" in err[0] and "--units mm" in err[0], err
+    warned = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert not warned, [r.getMessage() for r in warned]
+
+
 def test_cli_bad_output_paths_exit_2_before_any_work(tmp_path: Path, box_stl: Path,
                                                      capsys: pytest.CaptureFixture[str]
                                                      ) -> None:
@@ -278,8 +294,9 @@ def test_cli_bad_output_paths_exit_2_before_any_work(tmp_path: Path, box_stl: Pa
                           (["-o", str(box_stl / "x.json")], "not a folder"),
                           (["-o", "/proc/x.json"], "/proc"),
                           (["--image", str(folder)], "directory"),
-                          (["-o", str(tmp_path / "s"), "--image", str(tmp_path / "s")],
-                           "same file")):
+                          (["-o", str(tmp_path / "s.png"), "--image", str(tmp_path / "s.png")],
+                           "same file"),
+                          (["--image", str(tmp_path / "best.jpg")], "name it best.png")):
         code = main(["plan", str(box_stl), "--gripper", "no-such-gripper", *extra])
         err = capsys.readouterr().err
         assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err

@@ -692,7 +692,8 @@ def _outward_faces(v: Array, f: NDArray[np.int64]) -> NDArray[np.int64]:
 # ------------------------------------------------------------------------------ checks
 
 
-def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | None:
+def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float,
+                warn: bool = True) -> str | None:
     """Warn when the object's size does not fit a jaw opening ``jaw_min``-``jaw_max``.
 
     The size is the box of ``obj.points`` along their principal axes: O(n) and within
@@ -705,8 +706,8 @@ def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | Non
     Returns
     -------
     str or None
-        The warning (also logged at WARNING, so callers need not log it again), or
-        ``None`` when the size is plausible.
+        The warning (also logged at WARNING unless ``warn`` is false, so callers need not
+        log it again), or ``None`` when the size is plausible.
 
     Raises
     ------
@@ -736,5 +737,6 @@ def check_scale(obj: ObjectData, *, jaw_min: float, jaw_max: float) -> str | Non
     else:
         text += (f": its units are probably {unit}; pass --units {unit} or --scale "
                  f"{UNITS[unit]:g}")
-    logger.warning("%s: %s", obj.path, text)
+    if warn:
+        logger.warning("%s: %s", obj.path, text)
     return text

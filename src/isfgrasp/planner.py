@@ -349,13 +349,15 @@ class Planner:
         t0 = time.perf_counter()
         g = self.gripper
         widths = [g.width(g.lower), g.width(g.upper)]
-        hint = check_scale(obj, jaw_min=min(widths), jaw_max=max(widths))  # logs a warning
+        hint = check_scale(obj, jaw_min=min(widths), jaw_max=max(widths), warn=False)
         size = float(np.ptp(obj.points, axis=0).max())
-        if size > MAX_OBJECT_EXTENT_M:
+        if size > MAX_OBJECT_EXTENT_M:  # the error carries the hint: no warning as well
             raise ObjectFormatError(
                 f"the object is {size:.3g} m across; the limit is {MAX_OBJECT_EXTENT_M:g} m "
                 "(docs/limits.md).", path=obj.path, field="scale",
                 fix=(hint or "check the object's units") + ".")
+        if hint is not None:
+            log.warning("%s: %s", obj.path, hint)
         prepared = prepare_object(obj, spacing=cfg.spacing,
                                   viewpoint=None if cfg.viewpoint is None else
                                   np.asarray(cfg.viewpoint))

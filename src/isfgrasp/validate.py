@@ -135,12 +135,17 @@ def output_path(path: str | os.PathLike[str] | None, *, field: str) -> Path:
 
 def check_outputs(**paths: str | os.PathLike[str] | None) -> None:
     """:func:`output_path` for every non-None ``field=path``; two fields naming the same
-    file are an error too (``check_outputs(**{"-o": out, "--image": png})``)."""
+    file are an error too (``check_outputs(**{"-o": out, "--image": png})``), and so is an
+    ``--image`` whose name does not end in ``.png`` (the pictures are PNG)."""
     seen: dict[Path, str] = {}
     for field, path in paths.items():
         if path is None:
             continue
         p = output_path(path, field=field).absolute()
+        if field == "--image" and p.suffix.lower() != ".png":
+            kind = p.suffix or "a file with no extension"
+            raise InputError(f"the picture is written as PNG, not as {kind}.", path=p,
+                             field=field, fix=f"name it {p.with_suffix('.png').name}.")
         if p in seen:
             raise InputError(f"{seen[p]} and {field} name the same file.", path=p, field=field,
                              fix="give them different file names.")

@@ -53,7 +53,8 @@ _ABOVE = ABOVE_TABLE * 1e3  # mm, as the picture is drawn
 def _panel(ax: Any, a: PickAttempt, gripper: Gripper,
            links: dict[str, tuple[Array, NDArray[np.int64]]], view: View) -> None:
     ok = a.picked is not None
-    what = f"picked part {a.picked}" if ok else textwrap.fill(a.reason or a.kind, 52)
+    what = (f"picked part {a.picked}" if ok else
+            textwrap.fill(a.reason or a.kind, 44, max_lines=3, placeholder=" ..."))
     ax.set_title(f"attempt {a.attempt}: {what}\nplanning {a.planning_s:.2f} s",
                  fontsize=8.5, pad=8, color=_OK_RGB if ok else _MISS_RGB)
     cloud = np.asarray(a.cloud, dtype=np.float64) * 1e3
@@ -106,10 +107,11 @@ def pick_figure(report: PickReport, gripper: Gripper, *, max_faces: int = 1500,
     cols = min(n, 4)
     rows = math.ceil(n / cols)
     w, h = PANEL_INCHES
-    height = rows * h + 0.8
+    top = 1.1  # inches above the panels: the figure's title, then four lines of a panel's
+    height = rows * h + top
     fig = Figure(figsize=(cols * w, height), dpi=dpi)
     grid = fig.add_gridspec(rows, cols, left=0.02, right=0.98, bottom=0.2 / height,
-                            top=1.0 - 0.8 / height, wspace=0.1, hspace=0.35)
+                            top=1.0 - top / height, wspace=0.1, hspace=0.35)
     links = {name: decimate(m, max(max_faces // 3, 100), split_long_edges=False)
              for name, m in gripper.link_meshes.items()}
     view = View.from_angles(report.config.elevation_deg, report.config.azimuth_deg)
