@@ -587,3 +587,44 @@ def test_approach(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     np.testing.assert_allclose(g.approach, [0, 0, 1])
     assert "approach defaults to +z" in caplog.text
     assert g.width([0.0]) == pytest.approx(0.016)
+
+
+def test_missing_package_mesh_names_each_path_once_and_the_package_fix(tmp_path: Path) -> None:
+    toml = _simple(tmp_path, links=[PALM, link_xml("finger", geometry_xml(
+        "mesh", filename="package://mygripper/meshes/gone.stl"))])
+    with pytest.raises(GripperFormatError, match="not found") as info:
+        load_gripper(toml)
+    msg = str(info.value)
+    tried = msg.split("(tried ", 1)[1].split(")", 1)[0].split(", ")
+    assert len(tried) == len(set(tried)) >= 2, tried
+    assert all(t.endswith("gone.stl") for t in tried)
+    assert "package's folder" in (info.value.fix or "")
+
+
+def test_contact_mesh_scale_reads_a_patch_in_millimetres(tmp_path: Path) -> None:
+    # the same patch in metres and in millimetres: scaled, the fingers' samples agree
+    patch_m = trimesh.creation.box(extents=(0.002, 0.01, 0.02))
+    patch_m.apply_translation((0.001, 0.0, 0.01))
+    patch_m.export(tmp_path / "patch_m.stl")
+    patch_mm = patch_m.copy()
+    patch_mm.apply_scale(1000.0)
+    patch_mm.export(tmp_path / "patch_mm.stl")
+    ref = load_gripper(_simple(tmp_path, fingers=[{"link": "finger",
+                                                   "contact_mesh": "patch_m.stl"}]))
+    got = load_gripper(_simple(tmp_path, fingers=[{"link": "finger",
+                                                   "contact_mesh": "patch_mm.stl",
+                                                   "contact_mesh_scale": 0.001}]))
+    assert np.isclose(got.fingers[0].patch.area, ref.fingers[0].patch.area, rtol=1e-9)
+    assert np.allclose(np.unique(np.round(got.fingers[0].patch.vertices, 9), axis=0),
+                       np.unique(np.round(ref.fingers[0].patch.vertices, 9), axis=0), atol=1e-9)
+    assert np.allclose(got.fingers[0].centroid, ref.fingers[0].centroid, atol=2e-4)
+    # unscaled, the millimetre patch is refused with the fix that names the key
+    with pytest.raises(GripperFormatError, match="limit is 2 m") as info:
+        load_gripper(_simple(tmp_path, fingers=[{"link": "finger",
+                                                 "contact_mesh": "patch_mm.stl"}]))
+    assert "contact_mesh_scale = 0.001" in (info.value.fix or "")
+    for bad in (0, [1.0, 2.0], "0.001", [0.001, 0.0, 0.001], True):
+        with pytest.raises(GripperFormatError, match="contact_mesh_scale|one number"):
+            load_gripper(_simple(tmp_path, fingers=[{"link": "finger",
+                                                     "contact_mesh": "patch_mm.stl",
+                                                     "contact_mesh_scale": bad}]))

@@ -399,3 +399,20 @@ def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,
     assert main(["pick", str(tmp_path / "none.stl"), "--gripper", "flat", "-o",
                  str(tmp_path / "none.json")]) == 2
     assert not (tmp_path / "none.json").exists()
+
+
+def test_pick_part_scales() -> None:
+    import argparse
+
+    from isfgrasp.errors import InputError
+    from isfgrasp.sim.cli import part_scales
+
+    def ns(**kw: object) -> argparse.Namespace:
+        return argparse.Namespace(**{"parts": ["a", "b"], "units": None, "scale": None, **kw})
+
+    assert part_scales(ns()) == [1.0, 1.0]
+    assert part_scales(ns(units="mm")) == [0.001, 0.001]
+    assert part_scales(ns(units="cm")) == [0.01, 0.01]
+    assert part_scales(ns(scale=[0.001, 1.0])) == [0.001, 1.0]
+    with pytest.raises(InputError, match="3 scales for 2 parts"):
+        part_scales(ns(scale=[1.0, 1.0, 1.0]))

@@ -410,7 +410,9 @@ def load_mesh_file(path: Path, *, source: Path | None, field: str) -> trimesh.Tr
     return mesh
 
 
-def check_link_extent(mesh: trimesh.Trimesh, path: Path | None, field: str) -> None:
+def check_link_extent(mesh: trimesh.Trimesh, path: Path | None, field: str, *,
+                      fix: str = "check the mesh's units and its scale (URDF lengths are "
+                                 "metres).") -> None:
     """Refuse link or patch geometry that is not finite or spans more than
     :data:`~isfgrasp.validate.MAX_GRIPPER_EXTENT_M` (its grids would not fit in memory)."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
@@ -422,8 +424,7 @@ def check_link_extent(mesh: trimesh.Trimesh, path: Path | None, field: str) -> N
         raise GripperFormatError(
             f"the geometry spans {size:.3g} m and reaches {np.abs(v).max():.3g} m from its "
             f"link's origin; the limit is {MAX_GRIPPER_EXTENT_M:g} m (docs/limits.md).",
-            path=path, field=field,
-            fix="check the mesh's units and its scale (URDF lengths are metres).")
+            path=path, field=field, fix=fix)
 
 
 def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
@@ -441,10 +442,13 @@ def geometry_mesh(spec: GeometrySpec, urdf_path: Path,
         candidates = resolve_mesh_path(spec.filename, urdf_path)
         found = next((c for c in candidates if is_file(c)), None)
         if found is None:
-            tried = ", ".join(str(c) for c in candidates)
+            tried = ", ".join(dict.fromkeys(str(c) for c in candidates))  # once each, in order
+            fix = ("put the package's folder (named as after package://) beside or above the "
+                   "URDF, or give the path relative to the URDF's folder."
+                   if spec.filename.startswith("package://")
+                   else "fix the filename (relative to the URDF's folder).")
             raise GripperFormatError(f"mesh file {spec.filename!r} not found (tried {tried}).",
-                                     path=urdf_path, field=spec.field,
-                                     fix="fix the filename (relative to the URDF's folder).")
+                                     path=urdf_path, field=spec.field, fix=fix)
         if found not in cache:
             cache[found] = load_mesh_file(found, source=urdf_path, field=spec.field)
         mesh = cache[found].copy()

@@ -42,8 +42,10 @@ def cell_options(p: argparse.ArgumentParser) -> None:
                    help="a cloud in its camera's frame: JSON 4x4 camera-to-world pose (list "
                         "of 4 rows); once per cloud, in order")
     p.add_argument("--table", nargs="+", metavar="auto|none|A B C D",
-                   help="support plane: 'auto' (found in the cloud, the default for clouds), "
-                        "'none', or A B C D with A x + B y + C z + D = 0")
+                   help="support plane: 'auto' (found in the cloud), 'none', or A B C D with "
+                        "A x + B y + C z + D = 0. Any cell option or a second cloud plans the "
+                        "clouds as camera views, on 'auto' unless given; one cloud with none "
+                        "is planned as a whole part")
     p.add_argument("--approach", type=float, nargs=3, metavar=("X", "Y", "Z"),
                    help="world direction the hand moves in to the grasp (default: down onto "
                         "the table)")

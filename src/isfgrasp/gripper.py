@@ -66,7 +66,7 @@ logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
-FINGER_KEYS = ("link", "contact_mesh", "contact_faces")
+FINGER_KEYS = ("link", "contact_mesh", "contact_mesh_scale", "contact_faces")
 TOML_KEYS = ("name", "urdf", "base_link", "approach", "initial", "fingers")
 
 
@@ -476,10 +476,21 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
                                      field=f"{field}.contact_mesh", fix='write "meshes/x.stl".')
         patch = _urdf.load_mesh_file(base_dir / rel, source=source,
                                      field=f"{field}.contact_mesh")
+        if "contact_mesh_scale" in entry:
+            patch = _scaled(patch, entry["contact_mesh_scale"], source=source,
+                            field=f"{field}.contact_mesh_scale")
+    elif "contact_mesh_scale" in entry:
+        raise GripperFormatError("contact_mesh_scale scales a contact_mesh, and this finger "
+                                 "selects contact_faces.", path=source,
+                                 field=f"{field}.contact_mesh_scale",
+                                 fix="remove it (the URDF's <mesh scale> scales the faces).")
     else:
         patch = _select_faces(entry["contact_faces"], link_meshes.get(link),
                               source=source, field=f"{field}.contact_faces")
-    _urdf.check_link_extent(patch, source, field)
+    mm_fix = ("a patch file in millimetres takes contact_mesh_scale = 0.001 (the planner's "
+              "lengths are metres)" if "contact_mesh" in entry else
+              "the faces come from the link's URDF mesh, whose <mesh scale> sets them")
+    _urdf.check_link_extent(patch, source, field, fix=mm_fix + ".")
     if not patch.area > 0:
         raise GripperFormatError("the contact patch has no triangle with positive area.",
                                  path=source, field=field, fix="give a non-degenerate patch.")
@@ -487,11 +498,29 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
         raise GripperFormatError(
             f"the contact patch is {patch.area:.3g} m^2, which at {spacing:g} m spacing needs "
             f"over {MAX_PATCH_SAMPLES} samples (docs/limits.md).", path=source, field=field,
-            fix="check the patch's units (metres) or pass a larger patch_spacing.")
+            fix=f"check the patch's units: {mm_fix}; or pass a larger patch_spacing.")
     patch = _orient_patch(patch, parts.get(link, []), where=f"{source or model.path}: {field}")
     points, normals = sample_patch(patch, spacing)
     points.flags.writeable = normals.flags.writeable = False
     return Finger(link, table.link_index(link), points, normals, patch)
+
+
+def _scaled(patch: trimesh.Trimesh, scale: Any, *, source: Path | None,
+            field: str) -> trimesh.Trimesh:
+    """``patch`` scaled by ``scale``: one positive number, or three (x, y, z) as a URDF
+    ``<mesh scale>`` (a patch file in millimetres takes 0.001). A mirroring scale turns
+    the faces so that they keep their winding."""
+    values = [scale] if isinstance(scale, (int, float)) and not isinstance(scale, bool) else scale
+    if (not isinstance(values, list) or len(values) not in (1, 3)
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+            or not all(math.isfinite(v) and v != 0 for v in values)):
+        raise GripperFormatError(f"expected one number or three (x, y, z), none zero, got "
+                                 f"{scale!r}.", path=source, field=field,
+                                 fix="write contact_mesh_scale = 0.001 for a patch in mm.")
+    factors = np.array(values * 3 if len(values) == 1 else values, dtype=np.float64)
+    out = patch.copy()
+    out.apply_transform(np.diag([*factors, 1.0]))  # trimesh re-winds a mirroring transform
+    return out
 
 
 def _select_faces(spec: Any, mesh: trimesh.Trimesh | None, *, source: Path | None,

@@ -88,9 +88,12 @@ def add_pick_parser(sub: Any) -> None:
     p = sub.add_parser("pick", help="drop parts on a table and pick them one by one (MuJoCo)")
     p.add_argument("parts", type=Path, nargs="+", metavar="PART", help="part meshes")
     p.add_argument("--gripper", required=True, help="*.gripper.toml path or built-in name")
-    p.add_argument("--scale", type=float, nargs="+", default=[1.0], metavar="S",
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scale", type=float, nargs="+", default=None, metavar="S",
                    help="factor from the parts' file units to metres: one for every part, "
                    "or one per part in their order (default 1)")
+    g.add_argument("--units", choices=["m", "cm", "mm"],
+                   help="units of every part's file (instead of --scale)")
     p.add_argument("--views", type=int, choices=[1, 2], default=1, help="cameras (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of drop, noise, planner")
     p.add_argument("--samples", type=int, default=60, help="ISF samples per pick (default 60)")
@@ -108,6 +111,21 @@ def add_pick_parser(sub: Any) -> None:
     p.add_argument("--image", type=Path, help="also write a PNG, one panel per attempt")
 
 
+def part_scales(args: argparse.Namespace) -> list[float]:
+    """The scale of every part of ``isfgrasp pick``: ``--units``, or ``--scale`` (one for
+    every part, or one per part), default 1."""
+    from ..objects import UNITS
+
+    scales = ([UNITS[args.units]] if args.units is not None else
+              list(args.scale) if args.scale is not None else [1.0])
+    if len(scales) == 1:
+        scales *= len(args.parts)
+    if len(scales) != len(args.parts):
+        raise InputError(f"{len(scales)} scales for {len(args.parts)} parts.",
+                         field="--scale", fix="give one scale for every part, or one per part")
+    return scales
+
+
 def pick_command(args: argparse.Namespace) -> int:
     """Run ``isfgrasp pick`` with parsed ``args``; returns the exit code (0)."""
     from ..cell import CellConfig
@@ -122,12 +140,7 @@ def pick_command(args: argparse.Namespace) -> int:
     from ..validate import check_outputs
 
     check_outputs(**{"-o": args.output, "--image": args.image})  # before any work
-    scales = list(args.scale)
-    if len(scales) == 1:
-        scales *= len(args.parts)
-    if len(scales) != len(args.parts):
-        raise InputError(f"{len(args.scale)} scales for {len(args.parts)} parts.",
-                         field="--scale", fix="give one scale for every part, or one per part")
+    scales = part_scales(args)
     cfg = PickConfig(views=args.views, max_attempts=args.max_attempts,
                      retry_distance=args.retry_distance)
     cell = CellConfig(plan=PlanConfig(samples=args.samples, seed=args.seed),
