@@ -12,10 +12,11 @@ import logging
 import time
 from pathlib import Path
 
-__all__ = ["log", "announce_compile", "Ticker"]
+__all__ = ["log", "announce_compile", "compiled_in_this_process", "Ticker"]
 
 log = logging.getLogger("isfgrasp.progress")
 _announced = False
+_compiling = False
 
 
 def _uncached() -> bool:
@@ -30,7 +31,7 @@ def _uncached() -> bool:
 def announce_compile() -> None:
     """Say once per process, before the work starts, that numba compiles the kernels
     (a first run on a machine, or after an upgrade: 30-90 s)."""
-    global _announced
+    global _announced, _compiling
     if _announced:
         return
     _announced = True
@@ -38,23 +39,37 @@ def announce_compile() -> None:
         missing = _uncached()
     except Exception:  # numba internals moved: say nothing rather than fail  # noqa: BLE001
         return
+    _compiling = missing
     if missing:
         log.info("compiling the numba kernels (first run of this isfgrasp on this machine, "
                  "30-90 s; later runs load them from the cache)")
 
 
+def compiled_in_this_process() -> bool:
+    """Whether this process found the kernels uncompiled (:func:`announce_compile`): its
+    first plan's time includes compiling them."""
+    return _compiling
+
+
 class Ticker:
-    """``tick(i)`` logs ``what i/n ...`` at most every ``every`` seconds."""
+    """``tick(i)`` logs ``what i/n ...`` at most every ``every`` seconds; the time left is
+    estimated from the items after the first (the first may include compiling kernels),
+    and not given before two are done."""
 
     def __init__(self, what: str, total: int, every: float = 5.0) -> None:
         self.what, self.total, self.every = what, total, every
         self.start = self.last = time.perf_counter()
+        self.first: tuple[float, int] | None = None  # (time, count) when one was done
 
     def tick(self, done: int, extra: str = "") -> None:
         now = time.perf_counter()
+        if self.first is None and done >= 1:
+            self.first = (now, done)
         if now - self.last >= self.every:
             self.last = now
-            rate = done / max(now - self.start, 1e-9)
-            left = (self.total - done) / rate if rate > 0 else float("nan")
-            log.info("%s %d/%d%s, about %.0f s left", self.what, done, self.total,
+            left = ""
+            if self.first is not None and done > self.first[1]:
+                rate = (done - self.first[1]) / max(now - self.first[0], 1e-9)
+                left = f", about {(self.total - done) / rate:.0f} s left"
+            log.info("%s %d/%d%s%s", self.what, done, self.total,
                      f" ({extra})" if extra else "", left)

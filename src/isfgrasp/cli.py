@@ -91,8 +91,12 @@ def _run_plan(object_path: Path, gripper_spec: str, *, scale: float | None,
           + (f" (+{extra} others, as asked)" if extra else "") + f" written to {output}"
           + (f" (picture: {image})" if image is not None else ""))
     per = t["per_collision_free_grasp_s"]
+    from ._progress import compiled_in_this_process
+
     print(f"time: preprocess {t['preprocess_s'] * 1e3:.0f} ms, plan {t['plan_s'] * 1e3:.0f} ms"
-          + (f", {per * 1e3:.1f} ms per collision-free grasp" if per else ""))
+          + (f", {per * 1e3:.1f} ms per collision-free grasp" if per else "")
+          + (" (this run compiled the kernels, once per machine: later runs are faster)"
+             if compiled_in_this_process() else ""))
     if doc["grasps"]:
         b = doc["grasps"][0]
         cov = ", ".join(f"{k} {v:.0%}" for k, v in b["coverage"].items())
