@@ -95,11 +95,20 @@ def test_bad_input_exits_2_with_a_clear_message_and_no_output(
 
 
 def test_wrong_units_get_a_warning(tmp_path: Path, part: Path,
-                                   caplog: pytest.LogCaptureFixture) -> None:
+                                   caplog: pytest.LogCaptureFixture,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "g.json"
+    # in mm read as metres the capsule is 48 m across, over the size limit: the one-line
+    # error carries the units hint
+    assert main(["plan", str(part), "--gripper", "flat", "--samples", "1", "-o",
+                 str(out)]) == 2
+    assert "--units mm" in capsys.readouterr().err and not out.exists()
+    # in cm read as metres it is 4.8 m across, under the limit: planned, with a warning
+    cm = tmp_path / "capsule_cm.stl"
+    trimesh.load(part).apply_scale(0.1).export(cm)
     with caplog.at_level("WARNING"):
-        main(["plan", str(part), "--gripper", "flat", "--samples", "1", "-o", str(out)])
-    assert "mm" in caplog.text and "units" in caplog.text
+        main(["plan", str(cm), "--gripper", "flat", "--samples", "1", "-o", str(out)])
+    assert "--units cm" in caplog.text
 
 
 def test_read_grasps_rejects_other_formats(tmp_path: Path) -> None:
