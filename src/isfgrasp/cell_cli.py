@@ -182,8 +182,9 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
     if args.image is not None:
         from .render import render_grasps
 
+        names = files[0].name + (f" + {len(files) - 1} more" if len(files) > 1 else "")
         render_grasps(args.image, plan.result, gripper, top=args.top,
-                      title=f"{files[0].name} - {gripper.name}")
+                      title=f"{names} - {gripper.name}", table=plan.table)
     doc = cell_document(plan, gripper, sources=sources, builtin=builtin,
                         include_colliding=args.include_colliding,
                         total_s=time.perf_counter() - t0,

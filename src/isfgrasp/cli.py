@@ -147,7 +147,11 @@ def _verbosity(p: argparse.ArgumentParser, top: bool) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="isfgrasp", description=__doc__.splitlines()[0])
+    ap = _Parser(prog="isfgrasp", description="Grasp planning for customized grippers by "
+                 "iterative surface fitting: plan grasps of a part (mesh or camera clouds), "
+                 "draw them, test them in simulation, and plan part families in batch.",
+                 epilog="'isfgrasp COMMAND --help' shows each command's options; the README "
+                        "gives examples.")
     ap.add_argument("--version", action="version", version=f"isfgrasp {__version__}")
     _verbosity(ap, True)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)

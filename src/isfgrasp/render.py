@@ -98,7 +98,7 @@ _TITLE_INCHES = 0.8
 
 def render_grasps(path: str | os.PathLike[str], result: PlanResult, gripper: Gripper, *,
                   top: int = 3, title: str | None = None, dpi: int = 110,
-                  max_faces: int = 3000) -> Path:
+                  max_faces: int = 3000, table: ArrayLike | None = None) -> Path:
     """Write a PNG of the object and the best grasps.
 
     Panels: an overview in the object frame (object, k-means centres as bold dots,
@@ -124,6 +124,10 @@ def render_grasps(path: str | os.PathLike[str], result: PlanResult, gripper: Gri
         Pixels per inch; the image is :func:`figure_size` inches times ``dpi``.
     max_faces : int
         Faces drawn per mesh at most.
+    table : (4,) float, optional
+        Support plane ``a x + b y + c z + d = 0`` (the object's frame, metres; normal out
+        of the table): drawn under the parts in the overview, and as its trace in each
+        grasp's section (:mod:`isfgrasp._table_view`).
 
     Returns
     -------
@@ -153,7 +157,8 @@ def render_grasps(path: str | os.PathLike[str], result: PlanResult, gripper: Gri
     cache = ObjectCache(result.scene, max_faces)
     geos = [GraspGeometry(cache, gripper, g, result.config.coverage_distance) for g in grasps]
     ax = fig.add_subplot(grid[0, 0], projection="3d", computed_zorder=False)
-    render_overview(ax, result, gripper, top=top, _cache=cache, _geometries=geos)
+    render_overview(ax, result, gripper, top=top, _cache=cache, _geometries=geos,
+                    table=table)
     for i, (grasp, geo) in enumerate(zip(grasps, geos, strict=True)):
         cell = grid[(i + 1) // cols, (i + 1) % cols].subgridspec(
             2, 1, height_ratios=[3.0, 2.0], hspace=0.12)
@@ -163,7 +168,7 @@ def render_grasps(path: str | os.PathLike[str], result: PlanResult, gripper: Gri
         box = ax2.get_position()
         dx = 0.42 / width  # room for the tick labels and the y label
         ax2.set_position((box.x0 + dx, box.y0, box.width - dx, box.height))
-        render_section(ax2, result.scene, gripper, grasp, _geometry=geo)
+        render_section(ax2, result.scene, gripper, grasp, _geometry=geo, table=table)
     if title is None:
         name = result.scene.data.path.name if result.scene.data.path is not None else "object"
         shown = (f"best {len(grasps)} of {len(result.grasps)} grasps" if len(grasps) <
@@ -177,11 +182,13 @@ def render_grasps(path: str | os.PathLike[str], result: PlanResult, gripper: Gri
 
 def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int = 3,
                     max_faces: int = 3000, _cache: ObjectCache | None = None,
-                    _geometries: list[GraspGeometry] | None = None) -> None:
+                    _geometries: list[GraspGeometry] | None = None,
+                    table: ArrayLike | None = None) -> None:
     """Draw the overview into a 3-D axes, object frame: the object, the k-means start
     centres (bold dots), the colliding samples (faint crosses at their contact centres)
     and the contact patches of the ``top`` best grasps with their ranks at the end of a
-    line that points back along the approach. Create ``ax`` with
+    line that points back along the approach; a ``table`` plane (metres) as a grey patch
+    under the parts, the frame then named the clouds'. Create ``ax`` with
     ``computed_zorder=False`` so the markers stay on top of the mesh."""
     from matplotlib.lines import Line2D
 
@@ -202,6 +209,13 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
             if touching.any():  # only where the patch touches: the paper's red contacts
                 v = apply_mm(grasp.gripper2object, d.vertices) + bias
                 parts.append(Drawable(v, d.faces[touching], (*TOUCH_RGB, 1.0), cull=False))
+    if table is not None:
+        from ._table_view import table_patch
+
+        floor = table_patch(table, lo, hi)
+        parts.insert(0, floor)
+        lo = np.minimum(lo, floor.vertices.min(axis=0))
+        hi = np.maximum(hi, floor.vertices.max(axis=0))
     set_box(ax, lo, hi, view)
     cloud = draw_triangles(ax, [cache.drawable(), *parts], view, cache.cloud(),
                            cache.observed)
@@ -235,6 +249,11 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
         Line2D([], [], color=COLLIDE_RGBA, marker="x", linestyle="",
                label=f"colliding samples ({len(bad)} of {len(result.samples)})"),
     ]
+    if table is not None:
+        from ._table_view import TABLE_RGBA
+
+        handles.append(Line2D([], [], color=TABLE_RGBA[:3], marker="s", linestyle="",
+                              label="table (support plane)"))
     if grasps:
         handles.append(Line2D([], [], color=TOUCH_RGB, marker="s", linestyle="",
                               label="contact of the top grasps"))
@@ -246,7 +265,8 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
         ax.text2D(0.5, 0.02, empty_message(result), transform=ax.transAxes, ha="center",
                   va="bottom", fontsize=9, color=(0.75, 0.0, 0.0), fontweight="bold",
                   bbox={"fc": "white", "ec": (0.75, 0, 0), "alpha": 0.9}, zorder=7)
-    ax.set_title("overview (object frame)", fontsize=9, pad=0)
+    ax.set_title("overview (the clouds' frame)" if table is not None else
+                 "overview (object frame)", fontsize=9, pad=0)
     style_axes(ax, ("x", "y", "z"))
 
 
@@ -328,7 +348,8 @@ def _axis_name(v: Array) -> str:
 
 def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
                    coverage_distance: float = 0.0015, max_faces: int = 3000,
-                   _geometry: GraspGeometry | None = None) -> None:
+                   _geometry: GraspGeometry | None = None,
+                   table: ArrayLike | None = None) -> None:
     """Draw a 2-D section through the contact centre, across the jaw, into ``ax``.
 
     The plane holds the closing axis and the approach; it is seen from the same side as
@@ -337,6 +358,7 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
     outline blue (a cloud: the samples within one spacing of the plane), finger and palm
     outlines grey, contact patch profiles red: the gap between red and blue is the gap
     between finger and object. Axes are millimetres in the section plane (equal scaling).
+    A ``table`` plane (object frame, metres) shows as its trace, the table's side shaded.
     """
     from matplotlib.collections import LineCollection
 
@@ -401,7 +423,19 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
         top = max(float(np.concatenate(patch_up).max()) if patch_up else 0.0, 0.0)
         lo = np.array([pts[:, 0].min() - 3.0, pts[:, 1].min() - 4.0])
         hi = np.array([pts[:, 0].max() + 3.0, min(float(pts[:, 1].max()), top + 8.0) + 2.0])
+    if table is not None and not geo.across_approach:  # down to 3 mm below the table
+        from ._table_view import trace_coefficients
+
+        a, b, k = trace_coefficients(table, geo.object2gripper, origin, right, up)
+        if abs(b) > 1e-6:
+            below = min((k - a * x) / b for x in (lo[0], hi[0])) - 3.0
+            if below > lo[1] - 15.0:  # a table far below the fingers stays out of view
+                lo = np.array([lo[0], min(lo[1], below)])
     equal_limits(ax, lo, hi)
+    if table is not None:
+        from ._table_view import draw_table_trace
+
+        draw_table_trace(ax, table, geo.object2gripper, origin, right, up)
     if geo.across_approach:  # finger names beside their patches
         for (_, name), (x, y) in zip(labels, label_at, strict=True):
             ax.text(x, y, name, ha="center", va="center", fontsize=7, color="0.3",
