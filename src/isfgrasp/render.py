@@ -188,7 +188,7 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
     centres (bold dots), the colliding samples (faint crosses at their contact centres)
     and the contact patches of the ``top`` best grasps with their ranks at the end of a
     line that points back along the approach; a ``table`` plane (metres) as a grey patch
-    under the parts, the frame then named the clouds'. Create ``ax`` with
+    under the parts (camera clouds: the frame named the clouds'). Create ``ax`` with
     ``computed_zorder=False`` so the markers stay on top of the mesh."""
     from matplotlib.lines import Line2D
 
@@ -265,8 +265,9 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
         ax.text2D(0.5, 0.02, empty_message(result), transform=ax.transAxes, ha="center",
                   va="bottom", fontsize=9, color=(0.75, 0.0, 0.0), fontweight="bold",
                   bbox={"fc": "white", "ec": (0.75, 0, 0), "alpha": 0.9}, zorder=7)
-    ax.set_title("overview (the clouds' frame)" if table is not None else
-                 "overview (object frame)", fontsize=9, pad=0)
+    cell_clouds = table is not None and scene.data.mesh is None
+    ax.set_title("overview (the clouds' frame)" if cell_clouds else "overview (object frame)",
+                 fontsize=9, pad=0)
     style_axes(ax, ("x", "y", "z"))
 
 
