@@ -202,19 +202,28 @@ def single(gripper: Any, obj: dict[str, Any], shared: Path, azimuths: list[float
     rest.set_part_pose(0, P)
     _, mm, deg = rest.rest_check()
     replanned = None
-    if mm > 1.0 or deg > 2.0:
+    # up to three rounds: a model rebuilt exact near the new grasps can again not hold the
+    # part still (the seeded decomposition of a power drill rocked 2.9 degrees)
+    sets = [(P, grasps)]
+    rounds = 0
+    while (mm > 1.0 or deg > 2.0) and rounds < 3:
+        rounds += 1
         again = CellSim(cm)
         again.set_part_pose(0, P)
         again.settle(max_time=3.0)
         P2 = again.part_pose(0)
-        replanned = {"moved_mm": mm, "moved_deg": deg,
-                     "settled_again": [float(x) for x in pose_change(P, P2)]}
+        if replanned is None:
+            replanned = {"moved_mm": mm, "moved_deg": deg,
+                         "settled_again": [float(x) for x in pose_change(P, P2)]}
         runs2, grasps2, posed = plan_all(gripper, mesh, P2, azimuths, cfg)
-        cm = execution_model(gripper, sim_mesh, [(P, grasps), (P2, grasps2)])
+        sets.append((P2, grasps2))
+        cm = execution_model(gripper, sim_mesh, sets)
         P, runs, grasps = P2, runs2, grasps2
         rest = CellSim(cm)
         rest.set_part_pose(0, P)
         _, mm, deg = rest.rest_check()
+    if replanned is not None:
+        replanned.update(rounds=rounds, final_rest=[float(mm), float(deg)])
     model_s = time.perf_counter() - t0
     for info, g in zip(runs, grasps, strict=True):
         if g is None:
@@ -323,7 +332,10 @@ def markdown(rows: list[dict[str, Any]], scenes: list[dict[str, Any]],
                      f"; not at rest in the execution model ({again['moved_mm']:.1f} mm / "
                      f"{again['moved_deg']:.1f} deg): settled there "
                      f"({again['settled_again'][0]:.1f} mm / "
-                     f"{again['settled_again'][1]:.1f} deg), seen and planned again")
+                     f"{again['settled_again'][1]:.1f} deg), seen and planned again"
+                     + (f" ({again['rounds']} rounds; at the end it moved "
+                        f"{again['final_rest'][0]:.1f} mm / {again['final_rest'][1]:.1f} deg "
+                        "at rest)" if again.get("rounds", 1) > 1 else ""))
             lines.append(f"| {row['object']} | {row['height_mm']:.0f}, {fp} | "
                          f"{st.get('moved_mm', float('nan')):.1f} mm / "
                          f"{st.get('moved_deg', float('nan')):.1f} deg{extra} | "
