@@ -123,6 +123,7 @@ def _top(plan: Any) -> tuple[ExecGrasp | None, dict[str, Any]]:
     pl = g.placement
     info.update(in_unseen=bool(pl.in_unseen), risk=int(pl.risk), fragile_hold=bool(pl.fragile),
                 push_sideways=bool(pl.sideways), pad_end=bool(pl.pad_end),
+                shift_fragile=bool(pl.shift_fragile),
                 hold_force_n=float(g.hold_force) if np.isfinite(g.hold_force) else None,
                 held=bool(g.hold_force <= plan.config.plan.max_hold_force))
     return ExecGrasp(g.gripper2object, np.asarray(g.joints, dtype=np.float64), pl.pregrasp,
@@ -401,6 +402,9 @@ def main() -> None:
     ap.add_argument("--rank-pad-end", action="store_true",
                     help="CellConfig.rank_pad_end: a part held at a pad's end ranks the "
                          "grasp one tier lower")
+    ap.add_argument("--rank-shift", type=float, default=CellConfig.rank_shift, metavar="M",
+                    help="CellConfig.rank_shift: a grasp that stops holding with the hand "
+                         "shifted M metres along the pad ranks one tier lower (0: off)")
     ap.add_argument("--genset", type=int, metavar="SEED",
                     help="single parts only: the generalisation set's meshes "
                          "(isfgrasp.genset, regenerated from SEED) instead of the shared "
@@ -426,7 +430,8 @@ def main() -> None:
                       normal_fit=args.normal_fit, unheld=args.unheld, blind_views="skip",
                       rank_friction=(None if args.rank_friction.lower() == "none"
                                      else float(args.rank_friction)),
-                      rank_push=args.rank_push, rank_pad_end=args.rank_pad_end)
+                      rank_push=args.rank_push, rank_pad_end=args.rank_pad_end,
+                      rank_shift=args.rank_shift)
     azimuths = [float(a) for a in args.azimuths.split(",")]
     meta: dict[str, Any] = {"machine": f"{platform.machine()}, {platform.python_version()}",
                             "load_start": _load(), "samples": args.samples,
@@ -434,7 +439,8 @@ def main() -> None:
                             "normal_fit": args.normal_fit, "seed": args.seed,
                             "unheld": args.unheld, "retry_distance_m": args.retry_distance,
                             "rank_friction": cell.rank_friction, "rank_push": cell.rank_push,
-                            "rank_pad_end": cell.rank_pad_end, "genset_seed": args.genset,
+                            "rank_pad_end": cell.rank_pad_end, "rank_shift_m": cell.rank_shift,
+                            "genset_seed": args.genset,
                             "command": "python benchmarks/bench_cell.py " + " ".join(
                                 a for a in sys.argv[1:])}
     t0 = time.perf_counter()

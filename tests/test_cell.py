@@ -562,7 +562,8 @@ def test_a_finger_on_a_face_turned_past_the_friction_angle_pushes_sideways(
         cons = _constraints(gripper, [part], plan=pc, rank_push=flag)
         pl = cons.check(scene, grasp).placement
         assert pl.sideways == (flag and theta_deg > 16.7)
-        assert pl.risk == int(pl.sideways) + pl.unseen_risk + int(pl.path_gap < pl.rank_gap)
+        assert pl.risk == (int(pl.sideways) + pl.unseen_risk + int(pl.path_gap < pl.rank_gap)
+                           + int(pl.shift_fragile))
 
 
 @pytest.mark.parametrize("shift_mm", [0.0, 5.0, 8.0, 10.0])
@@ -609,5 +610,42 @@ def test_the_closing_flags_count_in_the_risk_and_the_file_says_so(gripper) -> No
     for g, e in zip(plan.grasps, doc["grasps"], strict=True):
         pl = g.placement
         assert e["push_sideways"] == pl.sideways and e["pad_end"] == pl.pad_end
+        assert e["shift_fragile"] == pl.shift_fragile
         assert e["risk"] == (pl.unseen_risk + int(pl.path_gap < pl.rank_gap)
-                             + int(pl.fragile) + int(pl.sideways) + int(pl.pad_end))
+                             + int(pl.fragile) + int(pl.sideways) + int(pl.pad_end)
+                             + int(pl.shift_fragile))
+
+
+@pytest.mark.parametrize(("length_mm", "overlap_mm", "fragile"),
+                         [(40.0, None, False), (10.0, 1.5, True)])
+def test_a_grasp_that_a_shift_along_the_pad_takes_off_the_part_is_marked(
+        gripper, length_mm, overlap_mm, fragile) -> None:
+    """A cylinder (R 10 mm) lying along x in the grooves. Long (40 mm) and held in its
+    middle, a 6 mm shift either way along the pad meets the same section: it still holds.
+    Short (10 mm, ends at +-5 mm) and held with the pads overlapping only its last 1.5 mm:
+    shifted 6 mm outward the fingers end 4.5 mm past it, farther than any finger sample
+    counts as touching (``collision.NEAR``, 3 mm), so nothing holds it. (A 3 mm shift
+    leaves the fingers' ends within reach of its rim, which the contact model counts.)"""
+    from isfgrasp.quality import settle
+
+    r = 0.010
+    half = [float(np.ptp(f.patch.vertices[:, 1])) / 2 for f in gripper.fingers]
+    assert half[0] == pytest.approx(half[1]) and half[0] > 0.005
+    # the pads span centre +- half; against the cylinder's end at +L/2 they overlap
+    # L/2 - (centre - half)
+    centre = 0.0 if overlap_mm is None else length_mm / 2e3 + half[0] - overlap_mm * 1e-3
+    part = _lying_cylinder(r, length_mm * 1e-3)
+    scene = _scene(gripper, [part])
+    q = gripper.upper.copy()
+    # the grooves' middle 2 mm above the axis, so the fingertips clear the table by 1 mm
+    s = settle(scene.collider, top_down(True, np.array([centre, 0.0, r + 0.002]), gripper,
+                                        q), q)
+    fit = FitResult(s.gripper2object, s.joints, 0.0, True, 0, np.zeros((0, 4)))
+    grasp = Planner(gripper, PlanConfig()).evaluate(scene, s.gripper2object, s.joints,
+                                                    fit=fit)
+    assert grasp.collision_free and grasp.hold_force < PlanConfig().max_hold_force
+    on = _constraints(gripper, [part], rank_shift=0.006).check(scene, grasp).placement
+    off = _constraints(gripper, [part], rank_shift=0.0).check(scene, grasp).placement
+    assert on.ok and off.ok, on.reason  # every other test passed: the shift test ran
+    assert on.shift_fragile == fragile and not off.shift_fragile
+    assert on.risk == off.risk + int(fragile)

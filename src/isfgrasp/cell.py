@@ -118,6 +118,7 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
         "rank_friction": cfg.rank_friction,
         "rank_push": cfg.rank_push,
         "rank_pad_end": cfg.rank_pad_end,
+        "rank_shift_m": cfg.rank_shift,
         "completion": _completion_name(cfg, plan.table, len(plan.viewpoints)),
         "normal_fit": cfg.normal_fit,
         "unheld": cfg.unheld,

@@ -59,6 +59,13 @@ class CellConfig:
         closing direction by more than the friction angle ``atan(plan.friction)`` counts as
         one more risk: touching first, that finger pushes the part sideways
         (:mod:`isfgrasp.closing`). It is not rejected.
+    rank_shift : float, metres
+        Ranking: a grasp that fails the hold check (on the cloud) with the hand shifted
+        this far either way along the pad (finger 0's patch axis) and settled again counts
+        as one more risk: a part that the first finger pushes along the pad while the jaw
+        closes is then held where it no longer holds. 0 turns it off. In MuJoCo the top
+        grasps it marked slipped four times as often as the others; in clutter with one
+        camera it took 102 attempts for 69 of 72 parts against 120 for 66 (docs/cell.md).
     unseen : {"allow", "reject"}
         Grasps whose hand enters space no camera saw free: ranked after the others and
         flagged in the file, or dropped.
@@ -115,6 +122,7 @@ class CellConfig:
     rank_friction: float | None = None
     rank_push: bool = False
     rank_pad_end: bool = False
+    rank_shift: float = 0.003
     unseen: str = "allow"
     unseen_tolerance: float = 0.002
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -138,6 +146,7 @@ class CellConfig:
             ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
             ("path_clearance", 0 <= self.path_clearance <= 0.002),
             ("rank_gap", 0 <= self.rank_gap <= 0.01),
+            ("rank_shift", 0 <= self.rank_shift <= 0.02),
             ("rank_friction", self.rank_friction is None
              or 0 < self.rank_friction <= self.plan.friction),
             ("unseen", self.unseen in ("allow", "reject")),

@@ -18,6 +18,8 @@ from .closing import at_pad_end, pushes_sideways
 from .frames import axis_angle_rotations, rotations_between
 from .hold import GRAVITY, finger_contacts, required_grip_force
 from .planner import Grasp, PlanResult, Scene, rank_grasps
+from .quality import settle
+from .search import patch_axis
 from .seeds import SeedPool
 from .tabletop import height
 from .visibility import SeenSpace
@@ -49,6 +51,7 @@ class Placement:
     fragile: bool = False
     sideways: bool = False
     pad_end: bool = False
+    shift_fragile: bool = False
 
     @property
     def in_unseen(self) -> bool:
@@ -64,7 +67,7 @@ class Placement:
 
     @property
     def risk(self) -> int:
-        """The cell's ranking tier (0-7, fewest first): :attr:`unseen_risk`, plus one when
+        """The cell's ranking tier (0-8, fewest first): :attr:`unseen_risk`, plus one when
         the open hand's approach passes within ``rank_gap`` of a seen or completed point
         (``path_gap``: a completion's error is about that size), plus one when the grasp
         would not hold with the lower friction ``CellConfig.rank_friction``
@@ -72,9 +75,11 @@ class Placement:
         a finger touching first would push the part off its closing line across the table
         (:attr:`sideways`, :mod:`isfgrasp.closing`; with ``CellConfig.rank_push``), plus
         one when a finger holds the part at its pad's end (:attr:`pad_end`; with
-        ``CellConfig.rank_pad_end``)."""
+        ``CellConfig.rank_pad_end``), plus one when the grasp stops holding with the hand
+        shifted ``CellConfig.rank_shift`` either way along the pad (:attr:`shift_fragile`:
+        a part pushed along the pad while the jaw closes slips)."""
         return (self.unseen_risk + int(self.path_gap < self.rank_gap) + int(self.fragile)
-                + int(self.sideways) + int(self.pad_end))
+                + int(self.sideways) + int(self.pad_end) + int(self.shift_fragile))
 
     def to_json(self, gripper: Gripper) -> dict[str, Any]:
         """The grasp file's cell fields of this grasp (see docs/grasp-output.md)."""
@@ -102,6 +107,7 @@ class Placement:
             "fragile_hold": bool(self.fragile),
             "push_sideways": bool(self.sideways),
             "pad_end": bool(self.pad_end),
+            "shift_fragile": bool(self.shift_fragile),
             "risk": self.risk,
             "cell_check": "ok" if self.ok else self.reason,
         }
@@ -316,13 +322,14 @@ class CellConstraints:
                         and pushes_sideways(contacts, self.table[:3], pc.friction))
             pad_end = (cfg.rank_pad_end and contacts is not None
                        and at_pad_end(self.gripper, T, q, contacts))
+            shifted = cfg.rank_shift > 0 and self._shift_fragile(scene, T, q, seg)
         else:
             gap = float("inf")
             fragile = cfg.rank_friction is not None
-            sideways = pad_end = False
+            sideways = pad_end = shifted = False
         placement = Placement(reason is None, reason, a, pre, qo, seg, seen_f, unseen_depth,
                               unseen_links, path_unseen, clearance, gap, cfg.rank_gap, fragile,
-                              sideways, pad_end)
+                              sideways, pad_end, shifted)
         return replace(candidate, collision_free=grasp.collision_free and reason is None,
                        placement=placement)
 
@@ -350,6 +357,27 @@ class CellConstraints:
         unseen_depth, unseen_links = self._unseen(scene, T, q)
         reason, path_unseen, gap = self._path(scene, T, q, qo, a, seg)
         return unseen_depth, unseen_links, reason, path_unseen, gap
+
+    def _shift_fragile(self, scene: Scene, T: Array, q: Array, seg: int) -> bool:
+        """Whether the grasp fails the hold check (on the cloud, the segment's mass) with
+        the hand shifted ``CellConfig.rank_shift`` either way along finger 0's patch axis
+        and settled again (False for hands without two fingers)."""
+        pc = self.config.plan
+        axis = patch_axis(self.gripper, q)
+        if axis is None or seg < 0:
+            return False
+        a = T[:3, :3] @ axis
+        mass, com = self.masses[seg]
+        for s in (self.config.rank_shift, -self.config.rank_shift):
+            P = T.copy()
+            P[:3, 3] += s * a
+            st = settle(scene.collider, P, q, clearance=pc.clearance)
+            c = finger_contacts(scene.collider, st.gripper2object, st.joints,
+                                distance=pc.contact_distance)
+            if not required_grip_force(c, com, mass * GRAVITY,
+                                       friction=pc.friction) <= pc.max_hold_force:
+                return True
+        return False
 
     def _fragile(self, contacts: Any, seg: int, hold: float = 0.0) -> bool:
         """Whether the grasp (needing ``hold`` newtons with the planner's friction) fails
