@@ -59,7 +59,7 @@ def test_box_edge_goes_into_the_v(vee) -> None:  # type: ignore[no-untyped-def]
     centre = ROT @ np.array([0.005, 0.009, 0.0])  # on a long face, off its middle
     radius = 0.5 * max(g.width(g.lower), g.width(g.upper)) + 0.005
     cands = matched_starts(pts, nrm, centre, radius, *finger_normal_angles(g, q0, closing, patch))
-    score, _, axis, cdir, middle = cands[0]
+    score, axis, cdir, middle = cands[0]
     assert abs(axis @ ROT[:, 0]) > 0.99  # along the long edges
     # the closing axis bisects the two faces of the cross-section (within one 5-degree bin)
     assert abs(abs(cdir @ ROT[:, 1]) - math.sqrt(0.5)) < 0.07
@@ -84,7 +84,7 @@ def test_cylinder_axis_and_rotation(tmp_path: Path) -> None:
     pts, nrm = _surface(cyl)
     centre = ROT @ np.array([0.009, 0.0, 0.004])
     cands = matched_starts(pts, nrm, centre, 0.02, *finger_normal_angles(g, q0, closing, patch))
-    _, _, axis, cdir, middle = cands[0]
+    _, axis, cdir, middle = cands[0]
     assert abs(axis @ ROT[:, 2]) > 0.99
     assert abs(cdir @ ROT[:, 2]) < 0.05
     # the slab's middle lies on the cylinder's axis, at the centre's height

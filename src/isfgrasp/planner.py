@@ -611,7 +611,7 @@ class Planner:
                                            scene.centres[k], radius, *angles)
                     top = cands[0][0] if cands else 0.0
                     matched[k] = [(a, matched_rotation(a, c, closing, patch), m)
-                                  for score, _, a, c, m in cands[:4] if score >= 0.7 * top]
+                                  for score, a, c, m in cands[:4] if score >= 0.7 * top]
                 start = self._matched_start(scene, matched[k], centre0, q0, rng_m,
                                             scene.centres[k], rotations[i])
             elif (closing is not None and patch is not None and v < cfg.axis_starts

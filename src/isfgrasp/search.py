@@ -68,8 +68,12 @@ def patch_axis(gripper: Gripper, q: Array) -> Array | None:
 def local_axes(points: Array, centre: Array, radius: float) -> Array:
     """``(3, 3)`` principal axes (columns, major first) of the samples within ``radius``
     of ``centre`` (at least the 20 nearest)."""
-    near = _near(points, centre, radius)
-    x = points[near] - points[near].mean(axis=0)
+    return _principal_axes(points[_near(points, centre, radius)])
+
+
+def _principal_axes(points: Array) -> Array:
+    """``(3, 3)`` principal axes (columns, major first) of ``points``."""
+    x = points - points.mean(axis=0)
     _, v = np.linalg.eigh(x.T @ x)
     return np.asarray(v[:, ::-1])
 
@@ -147,7 +151,7 @@ def _smooth(h: Array) -> Array:
 
 def matched_starts(points: Array, normals: Array, centre: Array, radius: float,
                    finger_angles: Array, finger_weights: Array, *, bins: int = 72
-                   ) -> list[tuple[float, float, Array, Array, Array]]:
+                   ) -> list[tuple[float, Array, Array, Array]]:
     """Orientations that set the fingers' normals against the part's near ``centre``.
 
     For each candidate axis (the three principal axes of the samples within ``radius``
@@ -162,15 +166,16 @@ def matched_starts(points: Array, normals: Array, centre: Array, radius: float,
     per axis, the closing direction at the peak and the slab's centroid
     moved along the axis to ``centre``, best first; ``score`` is that intersection at the
     peak (both histograms smoothed over neighbouring bins), 0 to 1."""
-    v = local_axes(points, centre, radius)
-    nn = normals[_near(points, centre, radius)]
+    near = _near(points, centre, radius)
+    v = _principal_axes(points[near])  # as local_axes, with the neighbours used below
+    nn = normals[near]
     _, vn = np.linalg.eigh(nn.T @ nn)
     axes = [v[:, 0], v[:, 1], v[:, 2], vn[:, 0]]
     hf = _smooth(_angle_histogram(finger_angles + np.pi, finger_weights, bins))
     turns = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [k, j] = j + k
     rel = points - centre
     rel2 = np.einsum("ij,ij->i", rel, rel)
-    out: list[tuple[float, float, Array, Array, Array]] = []
+    out: list[tuple[float, Array, Array, Array]] = []
     for a0 in axes:
         for s in (1.0, -1.0):
             a = s * a0 / np.linalg.norm(a0)
@@ -193,8 +198,7 @@ def matched_starts(points: Array, normals: Array, centre: Array, radius: float,
             closing_dir = np.cos(phi) * u + np.sin(phi) * w_
             middle = points[slab].mean(axis=0)
             middle = middle + a * ((centre - middle) @ a)
-            out.append((float(overlap[k]), float(overlap[k] - overlap.mean()), a, closing_dir,
-                        middle))
+            out.append((float(overlap[k]), a, closing_dir, middle))
     out.sort(key=lambda t: -t[0])
     return out
 
