@@ -46,7 +46,8 @@ def test_section_draws_the_trace_where_it_is() -> None:
     ax.set_xlim(-20, 20)
     ax.set_ylim(-15, 15)
     right, up = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
-    assert draw_table_trace(ax, [0.0, 0.0, 1.0, 0.011], np.eye(4), np.zeros(3), right, up)
+    assert draw_table_trace(ax, *trace_coefficients([0.0, 0.0, 1.0, 0.011], np.eye(4),
+                                                    np.zeros(3), right, up))
     (line,) = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
     assert np.allclose(line.get_ydata(), -11.0) and np.allclose(sorted(line.get_xdata()),
                                                                 [-20.0, 20.0])
@@ -55,5 +56,5 @@ def test_section_draws_the_trace_where_it_is() -> None:
     ax2 = Figure().add_subplot()
     ax2.set_xlim(-20, 20)
     ax2.set_ylim(-15, 15)
-    assert not draw_table_trace(ax2, [0.0, 0.0, 1.0, 0.050], np.eye(4), np.zeros(3), right,
-                                up)
+    assert not draw_table_trace(ax2, *trace_coefficients([0.0, 0.0, 1.0, 0.050], np.eye(4),
+                                                         np.zeros(3), right, up))

@@ -63,12 +63,10 @@ def trace_coefficients(plane: ArrayLike, object2gripper: Array, origin_mm: Array
     return float(n_g @ right), float(n_g @ up), c_g - float(n_g @ origin_mm)
 
 
-def draw_table_trace(ax: Any, plane: ArrayLike, object2gripper: Array, origin_mm: Array,
-                     right: Array, up: Array) -> bool:
-    """Draw, into a section's 2-D axes (after its limits are set), the trace of ``plane``
-    (:func:`trace_coefficients`) and shade the table's side. Returns whether the table
-    shows in the axes."""
-    a, b, k = trace_coefficients(plane, object2gripper, origin_mm, right, up)
+def draw_table_trace(ax: Any, a: float, b: float, k: float) -> bool:
+    """Draw, into a section's 2-D axes (after its limits are set), the table's trace
+    ``a s + b u = k`` (:func:`trace_coefficients`) and shade the table's side. Returns
+    whether the table shows in the axes."""
     if abs(a) + abs(b) < 1e-9:
         return False  # the section is parallel to the table
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
@@ -76,14 +74,16 @@ def draw_table_trace(ax: Any, plane: ArrayLike, object2gripper: Array, origin_mm
     side = corners @ np.array([a, b]) - k  # < 0: inside the table
     if np.all(side > 0):
         return False
-    poly = []
+    poly, line = [], []  # the table's part of the axes; where its edge crosses them
     for p, q, sp, sq in zip(corners, np.roll(corners, -1, axis=0), side, np.roll(side, -1),
                             strict=True):
         if sp <= 0:
             poly.append(p)
+            if sp == 0:
+                line.append(p)
         if (sp < 0 < sq) or (sq < 0 < sp):
             poly.append(p + (q - p) * sp / (sp - sq))
-    line = [p for p in poly if abs(float(p @ np.array([a, b])) - k) < 1e-6 * max(1.0, abs(k))]
+            line.append(poly[-1])
     ax.fill(*np.array(poly).T, color=TABLE_RGBA[:3], alpha=0.25, zorder=1, linewidth=0)
     if len(line) >= 2:
         ends = np.array(line[:2])

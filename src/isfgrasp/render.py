@@ -69,6 +69,7 @@ from ._drawing import (
     short_name,
     style_axes,
 )
+from ._table_view import TABLE_RGBA, draw_table_trace, table_patch, trace_coefficients
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -210,8 +211,6 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
                 v = apply_mm(grasp.gripper2object, d.vertices) + bias
                 parts.append(Drawable(v, d.faces[touching], (*TOUCH_RGB, 1.0), cull=False))
     if table is not None:
-        from ._table_view import table_patch
-
         floor = table_patch(table, lo, hi)
         parts.insert(0, floor)
         lo = np.minimum(lo, floor.vertices.min(axis=0))
@@ -250,8 +249,6 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
                label=f"colliding samples ({len(bad)} of {len(result.samples)})"),
     ]
     if table is not None:
-        from ._table_view import TABLE_RGBA
-
         handles.append(Line2D([], [], color=TABLE_RGBA[:3], marker="s", linestyle="",
                               label="table (support plane)"))
     if grasps:
@@ -424,19 +421,17 @@ def render_section(ax: Any, scene: Scene, gripper: Gripper, grasp: Grasp, *,
         top = max(float(np.concatenate(patch_up).max()) if patch_up else 0.0, 0.0)
         lo = np.array([pts[:, 0].min() - 3.0, pts[:, 1].min() - 4.0])
         hi = np.array([pts[:, 0].max() + 3.0, min(float(pts[:, 1].max()), top + 8.0) + 2.0])
-    if table is not None and not geo.across_approach:  # down to 3 mm below the table
-        from ._table_view import trace_coefficients
-
-        a, b, k = trace_coefficients(table, geo.object2gripper, origin, right, up)
+    trace = (None if table is None else
+             trace_coefficients(table, geo.object2gripper, origin, right, up))
+    if trace is not None and not geo.across_approach:  # down to 3 mm below the table
+        a, b, k = trace
         if abs(b) > 1e-6:
             below = min((k - a * x) / b for x in (lo[0], hi[0])) - 3.0
             if below > lo[1] - 15.0:  # a table far below the fingers stays out of view
                 lo = np.array([lo[0], min(lo[1], below)])
     equal_limits(ax, lo, hi)
-    if table is not None:
-        from ._table_view import draw_table_trace
-
-        draw_table_trace(ax, table, geo.object2gripper, origin, right, up)
+    if trace is not None:
+        draw_table_trace(ax, *trace)
     if geo.across_approach:  # finger names beside their patches
         for (_, name), (x, y) in zip(labels, label_at, strict=True):
             ax.text(x, y, name, ha="center", va="center", fontsize=7, color="0.3",
