@@ -272,3 +272,59 @@ def test_start_picker_keeps_the_palm_farthest_outside() -> None:
             decided += 1
             assert np.allclose(picked, start_pose(target, rotations[best], centre0)), clearance
     assert decided >= 4
+
+
+def _jaw_urdf(directory: Path, *, jtype: str, limit: tuple[float, float] | None) -> Path:
+    """Two box fingers whose inner faces lie at ``x = +-s(q)``: prismatic joints along x
+    (``s = q``) or hinges about y at ``x = +-0.01`` (``s = 0.01 - 0.025 sin q`` at the pad
+    centre); the right finger mimics the left (multiplier -1 / axis reversed)."""
+    from conftest import geometry_xml, joint_xml, link_xml, write_toml, write_urdf
+
+    prismatic = jtype == "prismatic"
+    links = [link_xml("palm", geometry_xml("box", xyz="0 0 -0.01", size="0.08 0.02 0.02")),
+             link_xml("left", geometry_xml("box", xyz="0.003 0 0.03", size="0.006 0.01 0.04")),
+             link_xml("right", geometry_xml("box", xyz="-0.003 0 0.03",
+                                            size="0.006 0.01 0.04"))]
+    hinge = "0" if prismatic else "0.01"
+    joints = [joint_xml("jaw", jtype, "palm", "left", xyz=f"{hinge} 0 0",
+                        axis="1 0 0" if prismatic else "0 1 0", limit=limit),
+              joint_xml("jaw_mirror", jtype, "palm", "right", xyz=f"-{hinge} 0 0",
+                        axis="-1 0 0" if prismatic else "0 -1 0", limit=None,
+                        mimic=("jaw", 1.0, 0.0))]
+    urdf = write_urdf(directory / "jaw.urdf", links, joints)
+    fingers = [{"link": "left", "contact_faces": {"normal": [-1.0, 0.0, 0.0],
+                                                  "max_angle_deg": 5.0}},
+               {"link": "right", "contact_faces": {"normal": [1.0, 0.0, 0.0],
+                                                   "max_angle_deg": 5.0}}]
+    return write_toml(directory / "jaw.gripper.toml", fingers, urdf=urdf.name)
+
+
+def test_jaw_range_is_measured_along_the_joint_path_not_at_the_limits(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Fingers that pass each other inside the joint range (width 2 |q|, q in [-0.012,
+    0.02]) close to 0 there, not to the 24 mm of the lower limit: a 20 mm part fits, and
+    the size check must not say the jaw opens 24-40 mm."""
+    g = load_gripper(_jaw_urdf(tmp_path, jtype="prismatic", limit=(-0.012, 0.02)))
+    lo, hi = g.width_range()
+    qs = np.linspace(-0.012, 0.02, 3201)
+    truth = 2 * np.abs(qs)  # the inner faces' centroids at x = +-q
+    assert lo == pytest.approx(truth.min(), abs=1e-3) and hi == pytest.approx(truth.max())
+    box = object_from_mesh(trimesh.creation.box(extents=[0.02, 0.02, 0.02]))
+    with caplog.at_level("WARNING"):
+        Planner(g, PlanConfig(samples=1)).prepare(box)
+    assert "jaw opens" not in caplog.text
+
+
+def test_continuous_finger_joint_plans_and_warns_it_is_held(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """A hinge jaw whose actuated joint is continuous (as CAD exporters write unlimited
+    revolute joints) plans instead of failing on an infinite jaw range, and says what the
+    planner assumes about the joint."""
+    g = load_gripper(_jaw_urdf(tmp_path, jtype="continuous", limit=None))
+    assert np.isinf(g.lower).all() and np.isinf(g.upper).all()
+    part = object_from_mesh(trimesh.creation.cylinder(radius=0.008, height=0.05, sections=48))
+    with caplog.at_level("WARNING"):
+        planner = Planner(g, PlanConfig(samples=4, seed=0))
+        result = planner.plan(planner.prepare(part))
+    assert "'jaw' has no finite limits" in caplog.text
+    assert len(result.grasps) and all(np.isfinite(gr.joints).all() for gr in result.grasps)

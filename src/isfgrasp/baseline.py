@@ -149,18 +149,9 @@ def _require_two_fingers(gripper: Gripper) -> None:
                          field="fingers", fix="use the ISF planner for this gripper.")
 
 
-def _jaw_path(gripper: Gripper) -> tuple[Array, Array]:
-    """Ends of the joint-space segment swept to open the jaw: the limits (joints
-    without finite limits stay at their initial value)."""
-    init = np.asarray(gripper.initial, dtype=np.float64)
-    lo = np.where(np.isfinite(gripper.lower), gripper.lower, init)
-    hi = np.where(np.isfinite(gripper.upper), gripper.upper, init)
-    return lo, hi
-
-
 def jaw_range(gripper: Gripper) -> tuple[float, float]:
     """``(w_min, w_max)`` metres: the jaw widths at the two ends of the joint range."""
-    lo, hi = _jaw_path(gripper)
+    lo, hi = gripper.joint_path_ends()
     a, b = gripper.width(lo), gripper.width(hi)
     return min(a, b), max(a, b)
 
@@ -170,7 +161,7 @@ def joints_for_width(gripper: Gripper, width: float, *, iterations: int = 50) ->
     along the segment from the lower to the upper joint limits (1-DoF jaws: over the
     joint's range); the jaw's width is assumed monotonic along it. A width outside the
     range gives the nearer end."""
-    lo, hi = _jaw_path(gripper)
+    lo, hi = gripper.joint_path_ends()
     s0, s1 = 0.0, 1.0
     if gripper.width(lo) > gripper.width(hi):
         s0, s1 = 1.0, 0.0

@@ -198,6 +198,23 @@ class Gripper:
         d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
         return float(d.max())
 
+    def joint_path_ends(self) -> tuple[Array, Array]:
+        """``(lo, hi)``, each ``(k,)``: the ends of the straight joint-space path along which
+        the hand is opened and closed: the joint limits, a joint without finite limits
+        (continuous) held at its initial value."""
+        init = np.asarray(self.initial, dtype=np.float64)
+        return (np.where(np.isfinite(self.lower), self.lower, init),
+                np.where(np.isfinite(self.upper), self.upper, init))
+
+    def width_range(self, samples: int = 33) -> tuple[float, float]:
+        """``(least, greatest)`` :meth:`width`, metres, over ``samples`` evenly spaced points
+        of the joint path :meth:`joint_path_ends` (its ends included): a hand whose fingers
+        pass each other before a limit is narrowest inside the range, not at a limit."""
+        lo, hi = self.joint_path_ends()
+        inner = [lo + s * (hi - lo) for s in np.linspace(0.0, 1.0, samples)[1:-1]]
+        w = [self.width(q) for q in (lo, *inner, hi)]
+        return min(w), max(w)
+
     @property
     def has_width(self) -> bool:
         """True for two fingers, whose centroid distance is a jaw width."""

@@ -14,6 +14,7 @@ and need at most ``grip_force / hold_safety`` are ranked (those covering
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol
@@ -338,6 +339,14 @@ class Planner:
         self.constraints = constraints
         self._pool: SeedPool | None = None
         self._palm_cache: tuple[Collider, bytes, Array] | None = None
+        unbounded = [f"'{n}'" for n, lo, hi in zip(gripper.joint_names, gripper.lower,
+                                                   gripper.upper, strict=True)
+                     if not (math.isfinite(lo) and math.isfinite(hi))]
+        if unbounded:
+            log.warning("%s: joint %s has no finite limits (continuous): the starts and the "
+                        "jaw's range hold it at its initial value; give it type revolute "
+                        "with <limit lower upper> for the hand's range",
+                        gripper.path or gripper.urdf_path, ", ".join(unbounded))
 
     def prepare(self, obj: ObjectData) -> Scene:
         """Downsample, estimate normals (a cloud with ``config.viewpoint``: its hidden side
@@ -348,8 +357,8 @@ class Planner:
         announce_compile()
         t0 = time.perf_counter()
         g = self.gripper
-        widths = [g.width(g.lower), g.width(g.upper)]
-        hint = check_scale(obj, jaw_min=min(widths), jaw_max=max(widths), warn=False)
+        jaw_min, jaw_max = g.width_range()
+        hint = check_scale(obj, jaw_min=jaw_min, jaw_max=jaw_max, warn=False)
         size = float(np.ptp(obj.points, axis=0).max())
         if size > MAX_OBJECT_EXTENT_M:  # the error carries the hint: no warning as well
             raise ObjectFormatError(
@@ -389,8 +398,7 @@ class Planner:
         t0 = time.perf_counter() if t0 is None else t0
         g = self.gripper
         obj = prepared.data
-        widths = [g.width(g.lower), g.width(g.upper)]
-        reach = 0.5 * max(widths) + 0.005
+        reach = 0.5 * g.width_range()[1] + 0.005
         index = index_object(prepared.points, prepared.normals, margin=reach,
                              band=max(0.003, 1.5 * cfg.fit.outlier_distance))
         if collision_points is not None:
@@ -582,7 +590,7 @@ class Planner:
         searching = cfg.axis_starts > 0 or cfg.local_starts > 0 or matching
         patch = patch_axis(g, q0) if searching else None
         closing = g.closing_axis(q0) if patch is not None else None
-        radius = 0.5 * max(g.width(g.lower), g.width(g.upper)) + 0.005
+        radius = 0.5 * g.width_range()[1] + 0.005
         axes = ([local_axes(scene.prepared.points, c, radius) for c in scene.centres]
                 if patch is not None else [])
         best: dict[int, Grasp] = {}

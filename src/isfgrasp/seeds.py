@@ -98,8 +98,7 @@ def jaw_reach(gripper: Gripper) -> JawReach | None:
 
     from .search import patch_axis
 
-    lo = gap(np.asarray(gripper.lower, dtype=np.float64))
-    hi = gap(np.asarray(gripper.upper, dtype=np.float64))
+    lo, hi = (gap(q) for q in gripper.joint_path_ends())
     g_lo, g_hi = sorted((lo[0], hi[0]))
     p = patch_axis(gripper, q0)
     p = np.cross(a, c) if p is None else p - (p @ c) * c
@@ -118,8 +117,7 @@ def _frame(a: Array, c: Array, a_w: Array, c_w: Array) -> Array:
 def _jaw_opening(gripper: Gripper, reach: JawReach) -> Callable[[float], Array]:
     """Joints that open the jaw so the patches' inner surfaces stand ``gap`` apart (the
     gap is close to linear in the joints between the limits; clamped to them)."""
-    lo = np.asarray(gripper.lower, dtype=np.float64)
-    hi = np.asarray(gripper.upper, dtype=np.float64)
+    lo, hi = gripper.joint_path_ends()
     g_lo = _gap(gripper, lo, reach.closing)
     g_hi = _gap(gripper, hi, reach.closing)
 
@@ -238,8 +236,7 @@ def column_seeds(points: Array, plane: Array, gripper: Gripper, reach: JawReach,
     obs = (np.ones(len(pts)) if observed is None
            else np.asarray(observed, dtype=np.float64).reshape(len(pts)))
     up = np.asarray(plane[:3], dtype=np.float64)
-    lo = np.asarray(gripper.lower, dtype=np.float64)
-    hi = np.asarray(gripper.upper, dtype=np.float64)
+    lo, hi = gripper.joint_path_ends()
     g_lo = _gap(gripper, lo, reach.closing)
     g_hi = _gap(gripper, hi, reach.closing)
     q_open = hi if g_hi >= g_lo else lo
