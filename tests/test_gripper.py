@@ -603,8 +603,8 @@ def test_missing_package_mesh_names_each_path_once_and_the_package_fix(tmp_path:
 
 def test_contact_mesh_scale_reads_a_patch_in_millimetres(tmp_path: Path) -> None:
     # the same patch in metres and in millimetres: scaled, the fingers' samples agree
-    patch_m = trimesh.creation.box(extents=(0.002, 0.01, 0.02))
-    patch_m.apply_translation((0.001, 0.0, 0.01))
+    patch_m = trimesh.creation.box(extents=(0.002, 0.01, 0.02))  # on the finger's inner side
+    patch_m.apply_translation((0.009, 0.0, 0.03))
     patch_m.export(tmp_path / "patch_m.stl")
     patch_mm = patch_m.copy()
     patch_mm.apply_scale(1000.0)
@@ -628,3 +628,19 @@ def test_contact_mesh_scale_reads_a_patch_in_millimetres(tmp_path: Path) -> None
             load_gripper(_simple(tmp_path, fingers=[{"link": "finger",
                                                      "contact_mesh": "patch_mm.stl",
                                                      "contact_mesh_scale": bad}]))
+
+
+def test_contact_mesh_off_its_finger_is_refused(tmp_path: Path) -> None:
+    """A patch exported in the wrong frame (here 20 mm in front of the finger's inner face
+    x = 0.008) is not a surface the finger can touch with: refused, naming the field;
+    the same patch moved onto the face loads."""
+    face = np.array([[0.008, -0.005, 0.02], [0.008, 0.005, 0.02], [0.008, 0.005, 0.04],
+                     [0.008, -0.005, 0.04]])
+    tri = np.array([[0, 2, 1], [0, 3, 2]])  # normal -x, towards the workpiece
+    trimesh.Trimesh(face, tri).export(tmp_path / "on.stl")
+    trimesh.Trimesh(face - [0.020, 0, 0], tri).export(tmp_path / "off.stl")
+    g = load_gripper(_simple(tmp_path, fingers=[{"link": "finger", "contact_mesh": "on.stl"}]))
+    np.testing.assert_allclose(g.fingers[0].centroid, [0.008, 0, 0.03], atol=1e-12)
+    with pytest.raises(GripperFormatError, match=r"fingers\[0\]\.contact_mesh: the contact "
+                       r"patch lies 20\.0 mm \(median\) from the geometry of link 'finger'"):
+        load_gripper(_simple(tmp_path, fingers=[{"link": "finger", "contact_mesh": "off.stl"}]))

@@ -516,10 +516,35 @@ def _finger(i: int, entry: Any, *, table: KinematicTable, model: _urdf.UrdfModel
             f"the contact patch is {patch.area:.3g} m^2, which at {spacing:g} m spacing needs "
             f"over {MAX_PATCH_SAMPLES} samples (docs/limits.md).", path=source, field=field,
             fix=f"check the patch's units: {mm_fix}; or pass a larger patch_spacing.")
+    if "contact_mesh" in entry:
+        _check_on_link(patch, link_meshes[link], link=link, source=source,
+                       field=f"{field}.contact_mesh")
     patch = _orient_patch(patch, parts.get(link, []), where=f"{source or model.path}: {field}")
     points, normals = sample_patch(patch, spacing)
     points.flags.writeable = normals.flags.writeable = False
     return Finger(link, table.link_index(link), points, normals, patch)
+
+
+PATCH_OFF_LINK_M = 0.002
+"""Largest median distance of a ``contact_mesh``'s samples from its link's geometry."""
+
+
+def _check_on_link(patch: trimesh.Trimesh, mesh: trimesh.Trimesh, *, link: str,
+                   source: Path | None, field: str) -> None:
+    """Refuse a contact patch that does not lie on its finger: the median distance of 256
+    area-weighted samples of it from the link's collision geometry is over
+    :data:`PATCH_OFF_LINK_M` (a patch exported in another frame or unit, or named for the
+    wrong link)."""
+    sub, _ = trimesh.sample.sample_surface(patch, 256, seed=0)
+    _, dist, _ = trimesh.proximity.closest_point(mesh, sub)
+    off = float(np.median(dist))
+    if off > PATCH_OFF_LINK_M:
+        raise GripperFormatError(
+            f"the contact patch lies {off * 1e3:.1f} mm (median) from the geometry of link "
+            f"'{link}'; a patch is the part of its finger's surface that touches the "
+            "workpiece.", path=source, field=field,
+            fix="export the patch in that link's frame (the URDF joint origin of the link), "
+                "in metres or with contact_mesh_scale, or name the link that carries it.")
 
 
 def _scaled(patch: trimesh.Trimesh, scale: Any, *, source: Path | None,
