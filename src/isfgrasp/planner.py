@@ -145,6 +145,7 @@ class PlanConfig:
         the fingers so that their contact normals meet the part's normals near the
         cluster head on (:func:`isfgrasp.search.matched_starts`: a V across an edge, a
         groove along a rod), the contact centre in the middle of the part's slab there.
+        0.5 by default since 2026-12-24 (docs/contact-score.md).
     """
 
     samples: int = 60
@@ -177,7 +178,7 @@ class PlanConfig:
     local_starts: float = 0.3
     refit: bool = False
     seed_starts: float = 0.0
-    matched_starts: float = 0.0
+    matched_starts: float = 0.5
 
     @property
     def max_hold_force(self) -> float:
