@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from isfgrasp.camera import Camera, look_at, orbit_camera, render_depth, write_view
+from isfgrasp.camera import (
+    Camera,
+    DepthImage,
+    look_at,
+    orbit_camera,
+    render_depth,
+    write_view,
+)
 from isfgrasp.errors import ObjectFormatError
 from isfgrasp.views import View, load_view, preprocess_views, view_from_depth
 
@@ -175,6 +182,33 @@ def test_camera_frame_without_pose_and_bad_viewpoint_header(tmp_path: Path) -> N
     with pytest.raises(ObjectFormatError, match="length") as err:
         load_view(pcd)
     _check_error(err.value, pcd, "VIEWPOINT")
+
+
+@pytest.mark.parametrize("frame", ["world", "camera"])
+def test_a_view_in_millimetres_read_as_metres_names_the_units(tmp_path: Path,
+                                                               frame: str) -> None:
+    # a camera 0.4 m from a box, its file written in millimetres (the PCD VIEWPOINT too):
+    # read as metres, its points lie about 400 m from the camera
+    cam = orbit_camera((0, 0, 0), 0.4, 45.0, 0.0, width=64, height=48)
+    image = render_depth(trimesh.creation.box((0.1, 0.1, 0.05)), cam)
+    T = cam.camera2world.copy()
+    T[:3, 3] *= 1000.0
+    cam_mm = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, T)
+    path = write_view(tmp_path / "mm.pcd",
+                      DepthImage(image.depth * 1000.0, image.label, cam_mm), frame=frame)
+    kw = {} if frame == "world" else {"frame": "camera", "camera_pose": cam.camera2world}
+    with pytest.raises(ObjectFormatError, match="median 3.. m from the camera") as err:
+        load_view(path, **kw)
+    _check_error(err.value, path, "units")
+    assert "--units mm" in err.value.fix
+    np.testing.assert_allclose(load_view(path, units="mm", **kw).points,
+                               view_from_depth(image).points, atol=1e-5)
+    # a viewpoint given in metres (not scaled with the file) far from millimetre points
+    # that read as metres: the fix names the viewpoint too
+    with pytest.raises(ObjectFormatError, match="from the camera") as err:
+        load_view(path, viewpoint=cam.position * 1000.0 + 50.0)
+    _check_error(err.value, path, "units")
+    assert "check the file's units" in err.value.fix and "viewpoint" in err.value.fix
 
 
 # --------------------------------------------------------------------- preprocessing

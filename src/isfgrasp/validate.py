@@ -18,7 +18,7 @@ from .errors import InputError, one_line
 __all__ = [
     "MAX_FILE_BYTES", "MAX_GRASPS_BYTES", "MAX_TOML_BYTES", "MAX_POINTS", "MAX_FACES",
     "MAX_COORDINATE_M", "MAX_OBJECT_EXTENT_M", "MAX_GRIPPER_EXTENT_M", "MAX_PATCH_SAMPLES",
-    "MAX_PLAN_SAMPLES",
+    "MAX_PLAN_SAMPLES", "CAMERA_RANGE_M",
     "MAX_URDF_NUMBER", "one_line", "is_file", "input_file", "output_path", "check_outputs",
 ]
 
@@ -32,6 +32,7 @@ MAX_OBJECT_EXTENT_M = 5.0  # largest side of the object's bounding box, metres
 MAX_GRIPPER_EXTENT_M = 2.0  # largest side of any gripper link's geometry, metres
 MAX_PATCH_SAMPLES = 1_000_000  # contact-patch samples of one finger
 MAX_PLAN_SAMPLES = 100_000  # PlanConfig.samples
+CAMERA_RANGE_M = (0.01, 20.0)  # median distance of a camera view's points from its camera
 MAX_URDF_NUMBER = 1e6  # |number| in a URDF attribute
 
 

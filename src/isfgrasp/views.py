@@ -46,7 +46,8 @@ from . import _pointcloud_io as pio
 from ._cloud_kernels import grid_knn, local_surfaces, mean_capped
 from .camera import PLY_COMMENT, DepthImage, check_pose, depth_to_points
 from .errors import InputError, ObjectFormatError
-from .objects import Units, _resolve_scale, voxel_downsample
+from .objects import UNITS, Units, _resolve_scale, voxel_downsample
+from .validate import CAMERA_RANGE_M
 
 __all__ = ["View", "CloudPrep", "load_view", "view_from_depth", "preprocess_views"]
 
@@ -238,9 +239,45 @@ def load_view(
                 field="viewpoint",
                 fix="pass the camera position (viewpoint=(x, y, z) / --viewpoint X Y Z), or "
                     "camera_pose with frame='camera' for a cloud in the camera frame.")
+    _check_range(points, np.asarray(vp, dtype=float), factor, path,
+                 scaled_viewpoint=frame == "camera" or (given_vp is None and pose is None))
     return View(points=np.ascontiguousarray(points), viewpoint=np.asarray(vp, dtype=float),
                 normals=normals, path=path, camera2world=camera2world,
                 image_shape=cloud.shape, pixel=keep if cloud.shape is not None else None)
+
+
+def _check_range(points: Array, viewpoint: Array, factor: float, path: Path,
+                 scaled_viewpoint: bool) -> None:
+    """A view whose points lie a median distance from its camera outside
+    :data:`~isfgrasp.validate.CAMERA_RANGE_M` is in other units than assumed (a cloud in
+    millimetres read as metres lies hundreds of metres away), or its viewpoint is wrong:
+    :class:`ObjectFormatError` naming the units that would place it in range.
+    ``scaled_viewpoint``: the viewpoint came from the file (or the points are in the
+    camera's frame), so it scales with the points."""
+    lo, hi = CAMERA_RANGE_M
+
+    def median_range(unit_factor: float) -> float:
+        if scaled_viewpoint:
+            return rng * unit_factor / factor
+        d = points * (unit_factor / factor) - viewpoint
+        return float(np.median(np.linalg.norm(d, axis=1)))
+
+    rng = float(np.median(np.linalg.norm(points - viewpoint, axis=1)))
+    if lo <= rng <= hi:
+        return
+    ranges = {u: median_range(f) for u, f in UNITS.items() if not math.isclose(f, factor)}
+    middle = math.sqrt(lo * hi)  # 0.45 m: the units that bring the range nearest it
+    fits = sorted((u for u, r in ranges.items() if lo <= r <= hi),
+                  key=lambda u: abs(math.log(ranges[u] / middle)))
+    also = f" (or {' or '.join(fits[1:])})" if len(fits) > 1 else ""
+    hint = (f"the file is probably in {fits[0]}{also}: pass --units {fits[0]} (units="
+            f"{fits[0]!r}); " if fits else "check the file's units, and ")
+    raise ObjectFormatError(
+        f"its points lie a median {rng:.3g} m from the camera at "
+        f"{np.round(viewpoint, 4).tolist()} (read with scale {factor:g}); a depth camera "
+        f"over a table sees them {lo:g}-{hi:g} m away.", path=path, field="units",
+        fix=f"{hint}check that the viewpoint is the camera's position in the points' "
+            "frame, in metres.")
 
 
 def _read_cloud(path: Path) -> pio.CloudFile:
