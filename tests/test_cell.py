@@ -15,7 +15,7 @@ from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.camera import orbit_camera, render_depth, write_view
 from isfgrasp.cell import CellConfig, CellConstraints, observe, open_joints, plan_cell
 from isfgrasp.cli import main
-from isfgrasp.errors import ObjectFormatError
+from isfgrasp.errors import InputError, ObjectFormatError
 from isfgrasp.fitting import FitResult
 from isfgrasp.gripper import load_gripper
 from isfgrasp.objects import ObjectData, PreparedObject
@@ -649,3 +649,13 @@ def test_a_grasp_that_a_shift_along_the_pad_takes_off_the_part_is_marked(
     assert on.ok and off.ok, on.reason  # every other test passed: the shift test ran
     assert on.shift_fragile == fragile and not off.shift_fragile
     assert on.risk == off.risk + int(fragile)
+
+
+@pytest.mark.parametrize(("field", "value", "allowed"), [
+    ("approach_cone_deg", 200.0, "[0, 180]"), ("pregrasp_distance", -1.0, ">= 0"),
+    ("unseen", "maybe", "'allow' or 'reject'"), ("rank_friction", 0.9, "(0, 0.5]")])
+def test_a_cell_setting_out_of_range_names_its_range(field: str, value, allowed: str) -> None:
+    with pytest.raises(InputError) as err:
+        CellConfig(**{field: value}).validate()
+    assert err.value.field == f"CellConfig.{field}"
+    assert allowed in err.value.fix, err.value.fix

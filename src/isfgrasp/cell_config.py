@@ -139,30 +139,38 @@ class CellConfig:
 
     def validate(self) -> None:
         self.plan.validate()
+        # name, within its range, the range as the fix says it
         checks = [
-            ("table_band", self.table_band >= 0), ("table_clearance", self.table_clearance >= 0),
-            ("approach_cone_deg", 0 <= self.approach_cone_deg <= 180),
-            ("pregrasp_distance", self.pregrasp_distance >= 0),
-            ("open_margin", self.open_margin >= 0), ("path_step", self.path_step > 0),
-            ("path_clearance", 0 <= self.path_clearance <= 0.002),
-            ("rank_gap", 0 <= self.rank_gap <= 0.01),
-            ("rank_shift", 0 <= self.rank_shift <= 0.02),
+            ("table_band", self.table_band >= 0, "a number >= 0 (metres)"),
+            ("table_clearance", self.table_clearance >= 0, "a number >= 0 (metres)"),
+            ("approach_cone_deg", 0 <= self.approach_cone_deg <= 180,
+             "a number in [0, 180] (degrees)"),
+            ("pregrasp_distance", self.pregrasp_distance >= 0, "a number >= 0 (metres)"),
+            ("open_margin", self.open_margin >= 0, "a number >= 0 (metres)"),
+            ("path_step", self.path_step > 0, "a number > 0 (metres)"),
+            ("path_clearance", 0 <= self.path_clearance <= 0.002,
+             "a number in [0, 0.002] (metres)"),
+            ("rank_gap", 0 <= self.rank_gap <= 0.01, "a number in [0, 0.01] (metres)"),
+            ("rank_shift", 0 <= self.rank_shift <= 0.02, "a number in [0, 0.02] (metres)"),
             ("rank_friction", self.rank_friction is None
-             or 0 < self.rank_friction <= self.plan.friction),
-            ("unseen", self.unseen in ("allow", "reject")),
-            ("unheld", self.unheld in ("drop", "fallback")),
-            ("blind_views", self.blind_views in ("error", "skip")),
-            ("unseen_tolerance", self.unseen_tolerance >= 0),
-            ("segment_distance", self.segment_distance > 0),
-            ("min_segment_points", self.min_segment_points >= 1),
-            ("seed_share", 0 <= self.seed_share <= 1),
-            ("completion", self.completion in ("mirror", "ridge", "both")),
-            ("normal_fit", self.normal_fit in ("quadric", "plane")),
+             or 0 < self.rank_friction <= self.plan.friction,
+             f"None or a number in (0, {self.plan.friction:g}] (at most plan.friction)"),
+            ("unseen", self.unseen in ("allow", "reject"), "'allow' or 'reject'"),
+            ("unheld", self.unheld in ("drop", "fallback"), "'fallback' or 'drop'"),
+            ("blind_views", self.blind_views in ("error", "skip"), "'error' or 'skip'"),
+            ("unseen_tolerance", self.unseen_tolerance >= 0, "a number >= 0 (metres)"),
+            ("segment_distance", self.segment_distance > 0, "a number > 0 (metres)"),
+            ("min_segment_points", self.min_segment_points >= 1, "an integer >= 1"),
+            ("seed_share", 0 <= self.seed_share <= 1, "a number in [0, 1]"),
+            ("completion", self.completion in ("mirror", "ridge", "both"),
+             "'ridge', 'mirror' or 'both'"),
+            ("normal_fit", self.normal_fit in ("quadric", "plane"), "'quadric' or 'plane'"),
         ]
-        for name, ok in checks:
+        for name, ok, allowed in checks:
             if not ok:
-                raise InputError(f"{name} = {getattr(self, name)!r} is out of range",
-                                 field=f"CellConfig.{name}", fix="see the CellConfig docstring")
+                raise InputError(f"{name} = {getattr(self, name)!r} is out of range.",
+                                 field=f"CellConfig.{name}",
+                                 fix=f"give {allowed} (see the CellConfig docstring).")
         if self.approach is not None:
             a = np.asarray(self.approach, dtype=np.float64)
             if a.shape != (3,) or not np.isfinite(a).all() or np.linalg.norm(a) < 1e-9:
