@@ -651,6 +651,32 @@ def test_a_grasp_that_a_shift_along_the_pad_takes_off_the_part_is_marked(
     assert on.risk == off.risk + int(fragile)
 
 
+def test_an_approach_from_under_the_table_is_refused_before_any_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # --approach 0 0 1 moves the hand up, away from the table z = 0: no direction of the
+    # 45 degree cone comes down onto it (before: planned, "no executable grasp")
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 0.0, width=160, height=120)
+    pcd = write_view(tmp_path / "view.pcd",
+                     render_depth([table_mesh(), box([0.02, 0.016, 0.024])], cam))
+    out = tmp_path / "g.json"
+    out.write_text("keep me")
+    for table in (["auto"], ["0", "0", "1", "0"]):
+        code = main(["plan", str(pcd), "--gripper", "groove-r10", "--table", *table,
+                     "--approach", "0", "0.3", "1", "--samples", "4", "-o", str(out)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1, err
+        assert "--approach" in err[0] and "away from the table" in err[0], err
+        assert "--approach 0 0 -1" in err[0], err
+        assert out.read_text() == "keep me"
+    # sideways, within reach of the cone: planned
+    cfg = CellConfig(table=tuple(TABLE), approach=(1.0, 0.0, 0.0), approach_cone_deg=45)
+    from isfgrasp.cell import _approach
+
+    np.testing.assert_allclose(_approach(cfg, TABLE), [1.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="away from the table"):
+        _approach(CellConfig(approach=(1.0, 0.0, 0.1), approach_cone_deg=5), TABLE)
+
+
 @pytest.mark.parametrize(("field", "value", "allowed"), [
     ("approach_cone_deg", 200.0, "[0, 180]"), ("pregrasp_distance", -1.0, ">= 0"),
     ("unseen", "maybe", "'allow' or 'reject'"), ("rank_friction", 0.9, "(0, 0.5]")])

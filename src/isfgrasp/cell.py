@@ -192,6 +192,7 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     c_views = time.process_time() - c_views
     pts, nrm = prep.points, prep.normals
     table = found[0]
+    _approach(cfg, table)  # an approach from under the table fails before the parts' work
     keep = np.ones(len(pts), dtype=np.bool_)
     if table is not None:
         keep = height(table, pts) > cfg.table_band
@@ -393,7 +394,23 @@ def _segment_mass(points: Array, table: Array | None, pc: PlanConfig) -> tuple[f
 def _approach(cfg: CellConfig, table: Array | None) -> Array | None:
     if cfg.approach is not None:
         a = np.asarray(cfg.approach, dtype=np.float64)
-        return a / np.linalg.norm(a)
+        a = a / np.linalg.norm(a)
+        if table is not None:
+            # the angle between the approach and straight down onto the table: past 90
+            # degrees even at the cone's edge, every direction in the cone moves the hand
+            # up from under the table
+            down = float(np.degrees(np.arccos(np.clip(-a @ table[:3], -1.0, 1.0))))
+            if down - cfg.approach_cone_deg >= 90.0:
+                n, d = (" ".join(f"{x:g}" for x in np.round(v, 3) + 0.0)
+                        for v in (table[:3], -table[:3]))
+                raise InputError(
+                    f"--approach {' '.join(f'{x:g}' for x in cfg.approach)} points away "
+                    f"from the table (its normal, up, is {n}): within the "
+                    f"{cfg.approach_cone_deg:g} degree cone the hand would come up from "
+                    "under it.", field="--approach",
+                    fix="give the direction the hand moves in towards the grasp, e.g. "
+                        f"straight down: --approach {d}")
+        return a
     if table is not None:
         return -table[:3]
     return None
