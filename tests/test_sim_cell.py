@@ -416,3 +416,44 @@ def test_pick_part_scales() -> None:
     assert part_scales(ns(scale=[0.001, 1.0])) == [0.001, 1.0]
     with pytest.raises(InputError, match="3 scales for 2 parts"):
         part_scales(ns(scale=[1.0, 1.0, 1.0]))
+
+
+def test_a_mesh_placed_off_the_grasps_contacts_is_warned_about(
+        caplog: pytest.LogCaptureFixture) -> None:
+    from isfgrasp.sim.posed import contact_gap
+    from isfgrasp.sim.simulate import _placement_notes
+
+    # contacts at the centres of the box's two 40 x 30 faces (x = -+10 mm); the box moved
+    # 10 mm along x puts one inside it and one outside, each 10 mm from its surface
+    entries = [{"fingers": [{"contact_centroid": [-0.01, 0.0, 0.0]},
+                            {"contact_centroid": [0.01, 0.0, 0.0]}, {"contact_centroid": None}]}]
+    assert contact_gap(box(), np.eye(4), entries) == pytest.approx(0.0, abs=1e-9)
+    moved = make_pose(translation=[0.01, 0.0, 0.0])
+    assert contact_gap(box(), moved, entries) == pytest.approx(0.01, abs=1e-9)
+    assert contact_gap(box(), moved, [{"rank": 1}]) is None  # a version-1 file
+    cloud_doc = {"scene": {"viewpoints": [[0.3, 0.0, 0.3]]}}
+    assert _placement_notes(cloud_doc, entries, box(), np.eye(4)) == []
+    notes = _placement_notes(cloud_doc, entries, box(), moved)
+    assert len(notes) == 1 and "median 10.0 mm" in notes[0] and "--object-pose" in notes[0]
+    notes = _placement_notes(cloud_doc, entries, box(), None)  # identity assumed: said
+    assert len(notes) == 1 and "no --object-pose" in notes[0]
+    assert _placement_notes({"scene": {"viewpoints": []}}, entries, box(), None) == []
+    assert "no --object-pose" in caplog.text
+
+
+def test_simulating_a_cloud_plan_without_the_mesh_names_the_fix(
+        flat: Gripper, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from isfgrasp.cli import main
+
+    cloud = tmp_path / "view.pcd"
+    cloud.write_text("not read")
+    doc = cell_doc(flat, cloud, np.array([0.0, 0.0, 1.0, 0.0]), np.eye(4), [top_grasp()])
+    doc["object"]["views"] = [str(cloud)]
+    doc["scene"]["viewpoints"] = [[0.3, 0.0, 0.3]]
+    grasps = tmp_path / "grasps.json"
+    grasps.write_text(json.dumps(doc))
+    out = tmp_path / "report.json"
+    assert main(["simulate", str(grasps), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "planned on camera clouds" in err[0], err
+    assert "--object MESH" in err[0] and "--object-pose" in err[0] and not out.exists()

@@ -45,9 +45,16 @@ if TYPE_CHECKING:
     from ..gripper import Gripper
 
 __all__ = ["load_object_pose", "file_table", "entry_grasp", "simulate_on_table",
-           "lift_result", "object_frame_entries"]
+           "lift_result", "object_frame_entries", "contact_gap", "MAX_CONTACT_GAP_M"]
 
 Array = NDArray[np.float64]
+MAX_CONTACT_GAP_M = 0.004
+"""The grasps' finger contacts lying a median distance further than this from the mesh
+as placed: it is not the part they were planned on, in that place (see
+:func:`contact_gap`). With the true pose the top five grasps' contacts of single views of
+shared parts lay a median 0.2-1.8 mm from the mesh (a completed hidden side is about 1 mm
+off); a banana moved 5 cm along its length, 4.6 mm. A part moved along a surface much
+like itself is not noticed."""
 
 
 def load_object_pose(pose: str | os.PathLike[str] | Sequence[Any] | Array) -> Array:
@@ -209,3 +216,26 @@ def object_frame_entries(entries: Sequence[Mapping[str, Any]], object2world: Arr
             pass
         out.append(d)
     return out
+
+
+def contact_gap(mesh: trimesh.Trimesh, object2world: Array,
+                entries: Sequence[Mapping[str, Any]]) -> float | None:
+    """Median distance, metres, of the entries' finger contact centroids (``fingers[].
+    contact_centroid``, the grasps' frame) from the surface of ``mesh`` placed by
+    ``object2world``; None when no entry records one (a version-1 file)."""
+    pts = []
+    for e in entries:
+        for f in e.get("fingers") or []:
+            c = f.get("contact_centroid") if isinstance(f, Mapping) else None
+            try:
+                p = np.asarray(c, dtype=np.float64).reshape(3)
+            except (TypeError, ValueError):
+                continue
+            if np.isfinite(p).all():
+                pts.append(p)
+    if not pts:
+        return None
+    W2O = invert_pose(object2world)
+    local = np.asarray(pts) @ W2O[:3, :3].T + W2O[:3, 3]
+    _, dist, _ = trimesh.proximity.closest_point(mesh, local)
+    return float(np.median(dist))

@@ -20,7 +20,14 @@ from .cell import CellSimConfig, pose_change
 from .config import SimConfig
 from .lift import LiftResult, lift_test
 from .mjcf import build_model
-from .posed import file_table, load_object_pose, object_frame_entries, simulate_on_table
+from .posed import (
+    MAX_CONTACT_GAP_M,
+    contact_gap,
+    file_table,
+    load_object_pose,
+    object_frame_entries,
+    simulate_on_table,
+)
 from .report import GraspSimResult, SimReport
 from .trial import settle_on_table, setup_grasp, trial_start_joints
 
@@ -93,6 +100,13 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
     record = doc.get("object") or {}
     if object_path is None:
         recorded = record.get("path")
+        if _from_clouds(doc):
+            raise GraspFileError(
+                "the grasps were planned on camera clouds"
+                + (f" ({recorded})" if recorded else "") + "; the simulation needs the "
+                "part's mesh.", path=source, field="object.views",
+                fix="pass the part's mesh with --object MESH, and --object-pose POSE.json "
+                    "placing it where the cameras saw it.")
         if not recorded:
             raise GraspFileError("the grasps file records no object path.", path=source,
                                  field="object.path", fix="pass the object (--object PATH).")
@@ -113,6 +127,32 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
         raise GraspFileError(f"object scale must be a positive number, got {scale!r}.",
                              path=source, field="object.scale", fix="pass --scale S.")
     return path, float(scale)
+
+
+def _from_clouds(doc: Mapping[str, Any]) -> bool:
+    """The grasps were planned on camera clouds (the file's scene has viewpoints)."""
+    scene = doc.get("scene")
+    return isinstance(scene, Mapping) and bool(scene.get("viewpoints"))
+
+
+def _placement_notes(doc: Mapping[str, Any], entries: list[Any], mesh: trimesh.Trimesh,
+                     object2world: np.ndarray | None) -> list[str]:
+    """Warnings (logged, and returned for the report's notes) about where the mesh is put:
+    a cloud-planned file simulated without an object pose, and grasps whose contacts lie
+    off the mesh as placed (another part, scale or pose than the one planned on)."""
+    notes = []
+    if object2world is None and _from_clouds(doc):
+        notes.append("no --object-pose: the mesh is placed as it lies in its file, taken "
+                     "to be the clouds' frame")
+    gap = contact_gap(mesh, np.eye(4) if object2world is None else object2world, entries)
+    if gap is not None and gap > MAX_CONTACT_GAP_M:
+        placed = "placed by the object pose" if object2world is not None else "in its file"
+        notes.append(f"the grasps' finger contacts lie a median {gap * 1e3:.1f} mm from the "
+                     f"object's surface ({placed}): it is not the part the grasps were "
+                     "planned on, in that place; check --object, --scale and --object-pose")
+    for note in notes:
+        logger.warning(note)
+    return notes
 
 
 def _link_points(gripper: Gripper, T: np.ndarray, q: np.ndarray, lo: np.ndarray,
@@ -344,6 +384,7 @@ def simulate_grasps(
 
     plane = file_table(doc, source)
     object2world = None if object_pose is None else load_object_pose(object_pose)
+    notes.extend(_placement_notes(doc, entries, obj.mesh, object2world))
     if plane is not None:
         if geometry != "convex":
             raise InputError("a grasps file with a table is simulated with convex geometry.",
