@@ -82,3 +82,26 @@ def test_settings_file_errors_name_the_key(tmp_path: Path, text: str, field: str
     with pytest.raises(InputError) as e:
         load_config(p)
     assert e.value.field == field and e.value.path == str(p)
+
+
+def test_replan_refuses_a_cell_plan_instead_of_dropping_its_table(
+        tmp_path: Path, part: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # planned as one part, a plan on a table would lose the table: --replan says so
+    on_table, plain, out = tmp_path / "table.json", tmp_path / "plain.json", tmp_path / "o.json"
+    lying = tmp_path / "lying.stl"
+    mesh = trimesh.load(part)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(1.5708, [0, 1, 0]))
+    mesh.apply_translation([0, 0, -mesh.bounds[0, 2]])
+    mesh.export(lying)
+    assert main(["plan", str(lying), "--gripper", "groove-r10", "--table", "0", "0", "1", "0",
+                 "--samples", "4", "-o", str(on_table)]) == 0
+    assert json.loads(on_table.read_text())["scene"]["table"] is not None
+    assert main(["plan", str(part), "--gripper", "groove-r10", "--samples", "4",
+                 "-o", str(plain)]) == 0
+    capsys.readouterr()
+    for argv, field in ((["--replan", str(on_table)], "scene"),
+                        (["--replan", str(plain), "--table", "0", "0", "1", "0"], "--replan")):
+        assert main(["plan", *argv, "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f": {field}: " in err[0] and "cell options" in err[0], err
+        assert not out.exists()

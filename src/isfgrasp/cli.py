@@ -288,6 +288,17 @@ def _replan_inputs(args: argparse.Namespace) -> tuple[dict[str, Any], Path, str,
     from .io import read_grasps
 
     doc = read_grasps(args.replan)
+    if doc.get("scene") is not None or wants_cell(args):
+        # the cell's settings, views and table are not repeated: planned as one part, the
+        # run would drop the table (its grasps could go through it)
+        raise GraspFileError(
+            ("this file is a robot-cell plan (it records a scene: table, views), which "
+             "--replan does not repeat." if doc.get("scene") is not None else
+             "--replan repeats plans of one part, without cell options or several clouds."),
+            path=args.replan, field="scene" if doc.get("scene") is not None else "--replan",
+            fix="run 'isfgrasp plan' again with the clouds (or mesh) and the cell options "
+                "(--table, --viewpoint, --camera-pose, ...); '--config GRASPS.json' takes the "
+                "file's planner settings.")
     settings = doc.get("settings")
     if not isinstance(settings, dict) or not isinstance(settings.get("plan"), dict):
         raise GraspFileError("the grasps file records no settings (written by an older "
