@@ -457,3 +457,14 @@ def test_simulating_a_cloud_plan_without_the_mesh_names_the_fix(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "planned on camera clouds" in err[0], err
     assert "--object MESH" in err[0] and "--object-pose" in err[0] and not out.exists()
+
+
+@pytest.mark.parametrize(("kw", "field"), [({"max_attempts": 0}, "--max-attempts"),
+                                           ({"retry_distance": -1.0}, "--retry-distance"),
+                                           ({"distance": 0.0}, "PickConfig.distance")])
+def test_a_bad_pick_setting_names_its_option_and_the_fix(kw: dict, field: str) -> None:
+    from isfgrasp.sim.pick import PickConfig
+
+    with pytest.raises(InputError) as err:
+        PickConfig(**kw).validate()
+    assert err.value.field == field and err.value.fix

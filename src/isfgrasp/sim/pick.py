@@ -110,15 +110,23 @@ class PickConfig:
             raise InputError(f"views must be 1 or 2, got {self.views!r}.", field="--views",
                              fix="use 1 or 2 cameras")
         if self.max_attempts is not None and self.max_attempts < 1:
-            raise InputError(f"max_attempts must be at least 1, got {self.max_attempts!r}.")
+            raise InputError(f"max_attempts must be at least 1, got {self.max_attempts!r}.",
+                             field="--max-attempts",
+                             fix="give a positive number of attempts, or leave it out (twice "
+                                 "the number of parts)")
         for name in ("distance", "fov_y_deg", "drop_radius"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise InputError(f"PickConfig.{name} must be positive, got {v!r}.")
-        for name in ("noise_std", "retry_distance"):
+                raise InputError(f"PickConfig.{name} must be positive, got {v!r}.",
+                                 field=f"PickConfig.{name}", fix="give a number > 0")
+        for name, flag in (("noise_std", "PickConfig.noise_std"),
+                           ("retry_distance", "--retry-distance")):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise InputError(f"PickConfig.{name} must be >= 0, got {v!r}.")
+                raise InputError(f"{name} must be >= 0, got {v!r}.", field=flag,
+                                 fix="give a distance in metres, >= 0 (0 tries a missed "
+                                     "grasp again)" if name == "retry_distance" else
+                                     "give the depth noise in metres, >= 0")
         return self
 
 
