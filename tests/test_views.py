@@ -109,6 +109,19 @@ def test_unorganised_world_cloud_needs_a_viewpoint(tmp_path: Path) -> None:
     np.testing.assert_allclose(view.viewpoint, [0.0, -1.6e-05, 0.5])
 
 
+def test_a_viewpoint_given_far_from_the_files_is_used_with_a_warning(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    cam = orbit_camera((0, 0, 0), 0.4, 40.0, 25.0, width=32, height=24)
+    path = write_view(tmp_path / "view.pcd",
+                      render_depth(trimesh.creation.box((0.1, 0.08, 0.05)), cam))
+    load_view(path, viewpoint=cam.position + 1e-4)  # the same camera, written rounded
+    assert "VIEWPOINT" not in caplog.text
+    other = cam.position * [-1.0, 1.0, 1.0]
+    view = load_view(path, viewpoint=other)
+    np.testing.assert_allclose(view.viewpoint, other)
+    assert "from the file's VIEWPOINT" in caplog.text and "view.pcd" in caplog.text
+
+
 # ------------------------------------------------------------------------- bad input
 
 

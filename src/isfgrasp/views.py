@@ -228,6 +228,13 @@ def load_view(
             vp = pose[:3, 3].copy() if given_vp is None else given_vp
         elif given_vp is not None:
             vp, camera2world = given_vp, None
+            if file_pose is not None and not np.allclose(file_pose, np.eye(4)) and \
+                    np.linalg.norm(file_pose[:3, 3] - given_vp) > 1e-3:
+                logger.warning("%s: the viewpoint given, %s, is %.3g m from the file's "
+                               "VIEWPOINT %s; planning with the one given (leave it out to "
+                               "use the file's)", path, np.round(given_vp, 4).tolist(),
+                               float(np.linalg.norm(file_pose[:3, 3] - given_vp)),
+                               np.round(file_pose[:3, 3], 4).tolist())
         elif file_pose is not None:
             vp, camera2world = file_pose[:3, 3].copy(), file_pose
             if np.allclose(file_pose, np.eye(4)):
