@@ -360,3 +360,45 @@ def test_the_grasp_panel_names_the_grippers_own_axes(gripper: Gripper,
     assert any("approach +z (palm up), jaw along x;" in t.get_text() for t in ax.texts)
     assert render._axis_name(np.array([0.0, 0.6, 0.8])) == "(0.00, 0.60, 0.80)"
     assert render._axis_name(np.array([0.0, -0.02, -1.0])) == "-z"
+
+
+def test_the_overview_legend_does_not_cover_the_rank_labels_on_a_table(
+        tmp_path: Path, gripper: Gripper, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a camera's view of a 15 cm bar lying on a table (a part on a table is flat and wide):
+    # the top grasps come from above, so their rank labels stand above it along the
+    # approach, where the upper-left legend of the overview's panel was
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from isfgrasp.camera import orbit_camera, render_depth
+    from isfgrasp.cell import CellConfig, plan_cell
+    from isfgrasp.views import view_from_depth
+
+    bar = trimesh.creation.cylinder(radius=0.009, height=0.15, sections=48)
+    bar.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
+    bar.apply_translation([0.0, 0.0, 0.009])
+    table = trimesh.creation.box([0.4, 0.4, 0.02])
+    table.apply_translation([0.0, 0.0, -0.01])
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 90.0, width=320, height=240)
+    plan = plan_cell(gripper, [view_from_depth(render_depth([bar, table], cam))],
+                     CellConfig(plan=PlanConfig(samples=12)))
+    assert len(plan.grasps) >= 3
+    axes = []
+    overview = render.render_overview
+    monkeypatch.setattr(render, "render_overview",
+                        lambda ax, *a, **k: (axes.append(ax), overview(ax, *a, **k))[1])
+    render.render_grasps(tmp_path / "g.png", plan.result, gripper, table=plan.table)
+    from mpl_toolkits.mplot3d import proj3d
+
+    ax = axes[0]
+    canvas = FigureCanvasAgg(ax.figure)
+    canvas.draw()
+    legend = ax.get_legend().get_window_extent(canvas.get_renderer())
+    # where each rank label is drawn: its 3-D position projected, in pixels
+    ranks = [t for t in ax.texts if t.get_text() in ("1", "2", "3")]
+    assert len(ranks) == 3
+    for t in ranks:
+        x, y, _ = proj3d.proj_transform(*t.get_position_3d(), ax.get_proj())
+        u, v = ax.transData.transform((x, y))
+        r = 0.6 * 9 * ax.figure.dpi / 72  # the circle around a 9 pt digit
+        assert not legend.overlaps(type(legend).from_extents(u - r, v - r, u + r, v + r)), \
+            (t.get_text(), legend, u, v)

@@ -256,8 +256,10 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
                               label="contact of the top grasps"))
         handles.append(Line2D([], [], color="black", marker="$1$", linestyle="-",
                               label="grasp rank, line = approach"))
-    ax.legend(handles=handles, loc="upper left", fontsize=7, frameon=False,
-              borderaxespad=0.0, handlelength=1.4)
+    # on a table the rank labels stand above the parts (the approach comes down), where
+    # the legend would be: it goes under the plot
+    ax.legend(handles=handles, loc="lower left" if table is not None else "upper left",
+              fontsize=7, frameon=False, borderaxespad=0.0, handlelength=1.4)
     if not result.grasps:
         ax.text2D(0.5, 0.02, empty_message(result), transform=ax.transAxes, ha="center",
                   va="bottom", fontsize=9, color=(0.75, 0.0, 0.0), fontweight="bold",
