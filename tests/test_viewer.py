@@ -421,3 +421,37 @@ def test_bad_input_is_a_package_error_and_writes_nothing(tmp_path: Path, cylinde
     with pytest.raises(InputError, match="top"):
         write_viewer(tmp_path / "ok.json", out, top=0)
     assert sorted(p.name for p in tmp_path.glob("*.html")) == ["v.html"]
+
+
+def test_a_camera_frame_cloud_and_a_mesh_on_a_table_are_shown_where_planned(
+        tmp_path: Path) -> None:
+    # the same view written in the world frame and in its camera's frame (planned with
+    # --camera-pose) must be drawn at the same place, the world's; a mesh planned on a
+    # table is drawn from its mesh (before: the camera-frame cloud was drawn in the camera
+    # frame, 0.4 m from the grasps, and the mesh was read as a cloud and refused)
+    from isfgrasp.camera import orbit_camera, render_depth, write_view
+
+    part = trimesh.creation.box([0.02, 0.016, 0.024])
+    part.apply_translation([0.0, 0.0, 0.012])
+    table = trimesh.creation.box([0.3, 0.3, 0.02])
+    table.apply_translation([0.0, 0.0, -0.01])
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 30.0, width=320, height=240)
+    image = render_depth([part, table], cam)
+    world = write_view(tmp_path / "world.pcd", image)
+    camera = write_view(tmp_path / "camera.pcd", image, frame="camera")
+    pose = tmp_path / "pose.json"
+    pose.write_text(json.dumps(cam.camera2world.tolist()))
+    mesh = tmp_path / "part.stl"
+    part.export(mesh)
+    shown = []
+    for name, argv in (("w", [str(world), "--table", "auto"]),
+                       ("c", [str(camera), "--camera-pose", str(pose)]),
+                       ("m", [str(mesh), "--table", "0", "0", "1", "0"])):
+        out = tmp_path / f"{name}.json"
+        assert main(["plan", *argv, "--gripper", "groove-r10", "--samples", "4",
+                     "-o", str(out)]) == 0
+        data = viewer_data(out)
+        shown.append(np.frombuffer(base64.b64decode(data["object"]["positions"]),
+                                   "<f4").reshape(-1, 3))
+    np.testing.assert_allclose(shown[1], shown[0], atol=1e-2)  # mm, float32 files
+    assert data["object"]["kind"] == "mesh"

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,10 +34,17 @@ if TYPE_CHECKING:
     from .planner import Grasp, PlanResult
 
 __all__ = ["FORMAT", "READABLE_FORMATS", "grasps_document", "write_grasps", "read_grasps",
-           "check_grasps", "atomic_write_text", "atomic_write_bytes"]
+           "check_grasps", "atomic_write_text", "atomic_write_bytes", "planned_on_clouds"]
 
 FORMAT = "isfgrasp.grasps/2"
 READABLE_FORMATS = ("isfgrasp.grasps/1", FORMAT)
+
+
+def planned_on_clouds(doc: Mapping[str, Any]) -> bool:
+    """Whether a grasps document was planned on camera clouds (its ``scene`` has
+    viewpoints; a mesh planned on a table has none): ``object.views`` are then clouds."""
+    scene = doc.get("scene")
+    return isinstance(scene, Mapping) and bool(scene.get("viewpoints"))
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:

@@ -216,9 +216,14 @@ def _object_geometry(obj: ObjectData, *, max_faces: int, max_points: int,
 
 
 def _load_views(record: dict[str, Any], scale: float | None, base: Path,
-                source: str, viewpoints: Array) -> tuple[ObjectData, str]:
-    """The clouds of a robot-cell grasps file (``object.views``, world frame, one per
-    viewpoint), fused into one cloud; with its display name."""
+                source: str, viewpoints: Array, camera_poses: Any = None
+                ) -> tuple[ObjectData, str]:
+    """The clouds of a robot-cell grasps file (``object.views``, one per viewpoint) in
+    the world frame, fused into one cloud; with its display name. A view with a recorded
+    camera pose (``scene.camera_poses``) is read as a camera-frame cloud with that pose:
+    :func:`~isfgrasp.views.load_view` composes it with the file's own VIEWPOINT, so a
+    camera-frame file (identity VIEWPOINT) is moved into the world and a world-frame file
+    whose VIEWPOINT is that pose stays where it is."""
     from .objects import object_from_points
     from .views import load_view
 
@@ -245,7 +250,13 @@ def _load_views(record: dict[str, Any], scale: float | None, base: Path,
                                     "not exist", path=source, field=field,
                                     fix="pass the object (--object PATH)")
         vp = viewpoints[i] if i < len(viewpoints) else None
-        points.append(load_view(p, viewpoint=vp, scale=float(factor)).points)
+        pose = camera_poses[i] if isinstance(camera_poses, list) and i < len(camera_poses) \
+            else None
+        if pose is not None:
+            view = load_view(p, frame="camera", camera_pose=pose, scale=float(factor))
+        else:
+            view = load_view(p, viewpoint=vp, scale=float(factor))
+        points.append(view.points)
     name = Path(views[0]).name + (f" (+{len(views) - 1} views)" if len(views) > 1 else "")
     return object_from_points(np.vstack(points)), name
 
@@ -278,7 +289,7 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
         For a missing or unreadable object or gripper, or bad parameters.
     """
     from ._drawing import decimate
-    from .io import read_grasps
+    from .io import planned_on_clouds, read_grasps
     from .objects import load_object
     from .quality import SurfaceDistance
     from .sim.simulate import _resolve_object, resolve_gripper
@@ -305,8 +316,9 @@ def viewer_data(grasps: str | os.PathLike[str], *, object_path: str | os.PathLik
 
     g, _ = resolve_gripper(gripper, doc, base)
     record = doc["object"] if isinstance(doc.get("object"), dict) else {}
-    if object_path is None and isinstance(record.get("views"), list):
-        obj, part_name = _load_views(record, scale, base, source, viewpoints)
+    if object_path is None and planned_on_clouds(doc) and isinstance(record.get("views"), list):
+        obj, part_name = _load_views(record, scale, base, source, viewpoints,
+                                     scene.get("camera_poses"))
     else:
         path, factor = _resolve_object(object_path, scale, doc, base, source)
         obj, part_name = load_object(path, scale=factor), Path(path).name

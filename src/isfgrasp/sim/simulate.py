@@ -15,6 +15,7 @@ import trimesh
 from pykdtree.kdtree import KDTree
 
 from ..errors import GraspFileError, InputError, ObjectFormatError
+from ..io import planned_on_clouds
 from ..validate import input_file, is_file
 from .cell import CellSimConfig, pose_change
 from .config import SimConfig
@@ -100,7 +101,7 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
     record = doc.get("object") or {}
     if object_path is None:
         recorded = record.get("path")
-        if _from_clouds(doc):
+        if planned_on_clouds(doc):
             raise GraspFileError(
                 "the grasps were planned on camera clouds"
                 + (f" ({recorded})" if recorded else "") + "; the simulation needs the "
@@ -129,19 +130,13 @@ def _resolve_object(object_path: str | os.PathLike[str] | None, scale: float | N
     return path, float(scale)
 
 
-def _from_clouds(doc: Mapping[str, Any]) -> bool:
-    """The grasps were planned on camera clouds (the file's scene has viewpoints)."""
-    scene = doc.get("scene")
-    return isinstance(scene, Mapping) and bool(scene.get("viewpoints"))
-
-
 def _placement_notes(doc: Mapping[str, Any], entries: list[Any], mesh: trimesh.Trimesh,
                      object2world: np.ndarray | None) -> list[str]:
     """Warnings (logged, and returned for the report's notes) about where the mesh is put:
     a cloud-planned file simulated without an object pose, and grasps whose contacts lie
     off the mesh as placed (another part, scale or pose than the one planned on)."""
     notes = []
-    if object2world is None and _from_clouds(doc):
+    if object2world is None and planned_on_clouds(doc):
         notes.append("no --object-pose: the mesh is placed as it lies in its file, taken "
                      "to be the clouds' frame")
     gap = contact_gap(mesh, np.eye(4) if object2world is None else object2world, entries)
