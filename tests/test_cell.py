@@ -126,7 +126,7 @@ def test_grasps_resting_least_on_unseen_space_rank_first(gripper) -> None:
         assert p.in_unseen == (p.path_unseen_depth > 0 or bool(p.unseen_links))
 
 
-def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
+def test_unseen_reject_returns_only_grasps_in_seen_space(gripper, caplog) -> None:
     part = box([0.02, 0.016, 0.024])
     v = view([table_mesh(), part], 0.0)
     cfg = CellConfig(plan=PlanConfig(samples=30, seed=1), unseen="reject")
@@ -134,7 +134,10 @@ def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
     allow = plan_cell(gripper, [v], CellConfig(plan=PlanConfig(samples=30, seed=1)))
     assert all(not g.placement.in_unseen for g in plan.grasps)
     # the grasps dropped are exactly those the default ranks after, as entering unseen space
-    assert len(plan.grasps) == sum(not g.placement.in_unseen for g in allow.grasps)
+    dropped = sum(g.placement.in_unseen for g in allow.grasps)
+    assert dropped > 0 and len(plan.grasps) == len(allow.grasps) - dropped
+    # and a warning says how many went (with one view they may be all of them)
+    assert f"dropped {dropped} of {len(allow.grasps)} grasps" in caplog.text
     for g in allow.grasps:
         p = g.placement
         assert p.ok and p.table_clearance >= cfg.table_clearance

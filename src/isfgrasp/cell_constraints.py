@@ -520,7 +520,12 @@ def rank_cell(result: PlanResult, cfg: CellConfig,
     else:
         ranked = sorted(ranked, key=tier)  # stable: keeps the planner's order within a tier
     if cfg.unseen == "reject":
-        ranked = [r for r in ranked if r.placement is None or not r.placement.in_unseen]
+        kept = [r for r in ranked if r.placement is None or not r.placement.in_unseen]
+        if len(kept) < len(ranked):
+            logger.warning("unseen='reject' (--unseen reject) dropped %d of %d grasps: they "
+                           "put the hand where no camera saw free space; a second view "
+                           "sees more of it", len(ranked) - len(kept), len(ranked))
+        ranked = kept
     if fallback and ranked:
         logger.warning("no grasp passed the hold check (grip force %g N, safety %g); "
                        "returning %d that pass every other test, marked executable "
