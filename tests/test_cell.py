@@ -688,3 +688,17 @@ def test_a_cell_setting_out_of_range_names_its_range(field: str, value, allowed:
         CellConfig(**{field: value}).validate()
     assert err.value.field == f"CellConfig.{field}"
     assert allowed in err.value.fix, err.value.fix
+
+
+def test_a_view_registered_off_the_others_table_is_warned_about(caplog) -> None:
+    import dataclasses
+
+    part = box([0.02, 0.016, 0.024])
+    a, b = view([table_mesh(), part], 0.0), view([table_mesh(), part], 180.0)
+    observe([a, b], CellConfig(table="auto"))
+    assert "its table lies" not in caplog.text
+    # the second camera's pose 5 mm off in height: its table (and part) 5 mm up
+    up = dataclasses.replace(b, points=b.points + [0.0, 0.0, 0.005],
+                             viewpoint=b.viewpoint + [0.0, 0.0, 0.005])
+    observe([a, up], CellConfig(table=tuple(TABLE)))
+    assert "view 1 (no file): its table lies 5.0 mm above the support plane" in caplog.text

@@ -193,6 +193,8 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     pts, nrm = prep.points, prep.normals
     table = found[0]
     _approach(cfg, table)  # an approach from under the table fails before the parts' work
+    if table is not None:
+        _check_views_on_table(table, views, cfg.table_band)
     keep = np.ones(len(pts), dtype=np.bool_)
     if table is not None:
         keep = height(table, pts) > cfg.table_band
@@ -389,6 +391,26 @@ def _segment_mass(points: Array, table: Array | None, pc: PlanConfig) -> tuple[f
         return pc.density * vol, points.mean(axis=0)
     m, com, _ = segment_mass(points, table, density=pc.density)
     return m, com
+
+
+def _check_views_on_table(table: Array, views: Sequence[View], band: float) -> None:
+    """Warn about a view whose table lies off the plane: the median height of its points
+    within 1 cm of the plane more than ``band / 2`` from it (with 0.5 mm depth noise a
+    view's own table gives a few micrometres). Two views registered that far apart put
+    each part's surface in twice, and a given plane that far off the cloud's table cuts
+    the parts or leaves the table in them."""
+    for i, v in enumerate(views):
+        h = height(table, v.points)
+        near = h[np.abs(h) < 0.01]
+        if len(near) < 100:
+            continue
+        off = float(np.median(near))
+        if abs(off) > band / 2:
+            log.warning("view %d (%s): its table lies %.1f mm %s the support plane %s; "
+                        "check its camera pose (the views' registration) or the plane",
+                        i, _path(v) or "no file", abs(off) * 1e3,
+                        "above" if off > 0 else "below",
+                        np.round(table, 4).tolist())
 
 
 def _approach(cfg: CellConfig, table: Array | None) -> Array | None:
