@@ -702,3 +702,17 @@ def test_a_view_registered_off_the_others_table_is_warned_about(caplog) -> None:
                              viewpoint=b.viewpoint + [0.0, 0.0, 0.005])
     observe([a, up], CellConfig(table=tuple(TABLE)))
     assert "view 1 (no file): its table lies 5.0 mm above the support plane" in caplog.text
+
+
+def test_a_mesh_on_a_table_is_recorded_in_its_own_frame_with_nothing_completed(
+        gripper) -> None:
+    from isfgrasp.cell import cell_document, plan_on_table
+    from isfgrasp.objects import object_from_mesh
+
+    plan = plan_on_table(gripper, object_from_mesh(box([0.02, 0.016, 0.024])), TABLE,
+                         CellConfig(plan=PlanConfig(samples=4)))
+    doc = cell_document(plan, gripper, sources=["part.stl"])
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
+    assert doc["scene"]["viewpoints"] == [] and doc["scene"]["completion"] == "none"
+    assert "clouds" not in doc["object"]["frame"]
+    assert doc["object"]["frame"].startswith("object file coordinates after scale")

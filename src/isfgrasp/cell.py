@@ -99,7 +99,8 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
     cfg = plan.config
     doc = grasps_document(plan.result, gripper, object_path=object_path, scale=scale,
                           builtin=builtin, include_colliding=include_colliding, total_s=total_s)
-    doc["object"]["frame"] = "world: the clouds' common frame"
+    doc["object"]["frame"] = ("world: the clouds' common frame" if plan.viewpoints else
+                              "object file coordinates after scale (the table's frame)")
     doc["object"]["views"] = list(sources)
     doc["scene"] = {
         "table": None if plan.table is None else [float(x) for x in plan.table],
@@ -344,8 +345,8 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
 def _completion_name(cfg: CellConfig, table: Array | None, views: int) -> str:
     """How the parts' hidden sides are completed: ``CellConfig.completion`` on a table,
     ``"axis_mirror"`` with no table and one view (``PlanConfig.hidden_side`` "mirror"),
-    else ``"none"``."""
-    if not cfg.complete:
+    else ``"none"`` (and for a whole mesh, no views: nothing is hidden)."""
+    if not cfg.complete or views == 0:
         return "none"
     if table is not None:
         return cfg.completion
