@@ -716,3 +716,19 @@ def test_a_mesh_on_a_table_is_recorded_in_its_own_frame_with_nothing_completed(
     assert doc["scene"]["viewpoints"] == [] and doc["scene"]["completion"] == "none"
     assert "clouds" not in doc["object"]["frame"]
     assert doc["object"]["frame"].startswith("object file coordinates after scale")
+
+
+@pytest.mark.parametrize(("lift", "said"), [(0.0, None), (0.01, "10.0 mm above"),
+                                            (-0.004, "4.0 mm below")])
+def test_a_mesh_not_touching_the_table_given_is_warned_about(
+        tmp_path: Path, caplog, lift: float, said: str | None) -> None:
+    part = box([0.02, 0.016, 0.024])
+    part.apply_translation([0.0, 0.0, lift])
+    mesh = tmp_path / "part.stl"
+    part.export(mesh)
+    assert main(["plan", str(mesh), "--table", "0", "0", "1", "0", "--gripper", "groove-r10",
+                 "--samples", "2", "-o", str(tmp_path / "g.json")]) == 0
+    if said is None:
+        assert "lowest point" not in caplog.text
+    else:
+        assert f"its lowest point is {said} the table" in caplog.text

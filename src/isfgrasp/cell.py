@@ -336,9 +336,11 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
     result = planner.plan(scene)
     ranked = rank_cell(result, cfg, lambda g: cons.recheck(scene, g))
     result = replace(result, grasps=ranked)
+    # lowest_m: the part's lowest point over the table (0 for a part lying on it)
     info = [{"points": int(len(prepared.points)), "completed_points": 0,
              "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,
-             "centroid": prepared.points.mean(axis=0)}]
+             "centroid": prepared.points.mean(axis=0),
+             "lowest_m": float(np.min(height(plane, obj.points)))}]
     return CellPlan(result, plane, info, [], approach, cfg, dict(result.timing))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 import time
 from pathlib import Path
@@ -18,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import InputError
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from .planner import PlanConfig
@@ -160,6 +163,12 @@ def run_cell_plan(args: argparse.Namespace, overrides: dict[str, Any] | PlanConf
                                  "without cell options")
         obj = load_object(files[0], scale=args.scale, units=args.units)
         plan = plan_on_table(gripper, obj, table, CellConfig(**kw, table=table))
+        lowest = plan.segments[0]["lowest_m"]
+        if abs(lowest) > plan.config.table_band:  # a part lying on the table touches it
+            log.warning("%s: its lowest point is %.1f mm %s the table %s; a part lying on "
+                        "it touches it: check --table and the units", files[0],
+                        abs(lowest) * 1e3, "above" if lowest > 0 else "below",
+                        np.round(np.asarray(plan.table), 4).tolist())
         sources: list[str | None] = [str(files[0].resolve())]
         scale = obj.scale
     else:
