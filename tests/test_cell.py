@@ -15,7 +15,7 @@ from isfgrasp.builtin import builtin_gripper_path
 from isfgrasp.camera import orbit_camera, render_depth, write_view
 from isfgrasp.cell import CellConfig, CellConstraints, observe, open_joints, plan_cell
 from isfgrasp.cli import main
-from isfgrasp.errors import ObjectFormatError
+from isfgrasp.errors import InputError, ObjectFormatError
 from isfgrasp.fitting import FitResult
 from isfgrasp.gripper import load_gripper
 from isfgrasp.objects import ObjectData, PreparedObject
@@ -126,7 +126,7 @@ def test_grasps_resting_least_on_unseen_space_rank_first(gripper) -> None:
         assert p.in_unseen == (p.path_unseen_depth > 0 or bool(p.unseen_links))
 
 
-def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
+def test_unseen_reject_returns_only_grasps_in_seen_space(gripper, caplog) -> None:
     part = box([0.02, 0.016, 0.024])
     v = view([table_mesh(), part], 0.0)
     cfg = CellConfig(plan=PlanConfig(samples=30, seed=1), unseen="reject")
@@ -134,7 +134,10 @@ def test_unseen_reject_returns_only_grasps_in_seen_space(gripper) -> None:
     allow = plan_cell(gripper, [v], CellConfig(plan=PlanConfig(samples=30, seed=1)))
     assert all(not g.placement.in_unseen for g in plan.grasps)
     # the grasps dropped are exactly those the default ranks after, as entering unseen space
-    assert len(plan.grasps) == sum(not g.placement.in_unseen for g in allow.grasps)
+    dropped = sum(g.placement.in_unseen for g in allow.grasps)
+    assert dropped > 0 and len(plan.grasps) == len(allow.grasps) - dropped
+    # and a warning says how many went (with one view they may be all of them)
+    assert f"dropped {dropped} of {len(allow.grasps)} grasps" in caplog.text
     for g in allow.grasps:
         p = g.placement
         assert p.ok and p.table_clearance >= cfg.table_clearance
@@ -649,3 +652,83 @@ def test_a_grasp_that_a_shift_along_the_pad_takes_off_the_part_is_marked(
     assert on.ok and off.ok, on.reason  # every other test passed: the shift test ran
     assert on.shift_fragile == fragile and not off.shift_fragile
     assert on.risk == off.risk + int(fragile)
+
+
+def test_an_approach_from_under_the_table_is_refused_before_any_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # --approach 0 0 1 moves the hand up, away from the table z = 0: no direction of the
+    # 45 degree cone comes down onto it (before: planned, "no executable grasp")
+    cam = orbit_camera([0, 0, 0.01], 0.4, 45, 0.0, width=160, height=120)
+    pcd = write_view(tmp_path / "view.pcd",
+                     render_depth([table_mesh(), box([0.02, 0.016, 0.024])], cam))
+    out = tmp_path / "g.json"
+    out.write_text("keep me")
+    for table in (["auto"], ["0", "0", "1", "0"]):
+        code = main(["plan", str(pcd), "--gripper", "groove-r10", "--table", *table,
+                     "--approach", "0", "0.3", "1", "--samples", "4", "-o", str(out)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1, err
+        assert "--approach" in err[0] and "away from the table" in err[0], err
+        assert "--approach 0 0 -1" in err[0], err
+        assert out.read_text() == "keep me"
+    # sideways, within reach of the cone: planned
+    cfg = CellConfig(table=tuple(TABLE), approach=(1.0, 0.0, 0.0), approach_cone_deg=45)
+    from isfgrasp.cell import _approach
+
+    np.testing.assert_allclose(_approach(cfg, TABLE), [1.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="away from the table"):
+        _approach(CellConfig(approach=(1.0, 0.0, 0.1), approach_cone_deg=5), TABLE)
+
+
+@pytest.mark.parametrize(("field", "value", "allowed"), [
+    ("approach_cone_deg", 200.0, "[0, 180]"), ("pregrasp_distance", -1.0, ">= 0"),
+    ("unseen", "maybe", "'allow' or 'reject'"), ("rank_friction", 0.9, "(0, 0.5]")])
+def test_a_cell_setting_out_of_range_names_its_range(field: str, value, allowed: str) -> None:
+    with pytest.raises(InputError) as err:
+        CellConfig(**{field: value}).validate()
+    assert err.value.field == f"CellConfig.{field}"
+    assert allowed in err.value.fix, err.value.fix
+
+
+def test_a_view_registered_off_the_others_table_is_warned_about(caplog) -> None:
+    import dataclasses
+
+    part = box([0.02, 0.016, 0.024])
+    a, b = view([table_mesh(), part], 0.0), view([table_mesh(), part], 180.0)
+    observe([a, b], CellConfig(table="auto"))
+    assert "its table lies" not in caplog.text
+    # the second camera's pose 5 mm off in height: its table (and part) 5 mm up
+    up = dataclasses.replace(b, points=b.points + [0.0, 0.0, 0.005],
+                             viewpoint=b.viewpoint + [0.0, 0.0, 0.005])
+    observe([a, up], CellConfig(table=tuple(TABLE)))
+    assert "view 1 (no file): its table lies 5.0 mm above the support plane" in caplog.text
+
+
+def test_a_mesh_on_a_table_is_recorded_in_its_own_frame_with_nothing_completed(
+        gripper) -> None:
+    from isfgrasp.cell import cell_document, plan_on_table
+    from isfgrasp.objects import object_from_mesh
+
+    plan = plan_on_table(gripper, object_from_mesh(box([0.02, 0.016, 0.024])), TABLE,
+                         CellConfig(plan=PlanConfig(samples=4)))
+    doc = cell_document(plan, gripper, sources=["part.stl"])
+    jsonschema.validate(doc, json.loads(SCHEMA.read_text()))
+    assert doc["scene"]["viewpoints"] == [] and doc["scene"]["completion"] == "none"
+    assert "clouds" not in doc["object"]["frame"]
+    assert doc["object"]["frame"].startswith("object file coordinates after scale")
+
+
+@pytest.mark.parametrize(("lift", "said"), [(0.0, None), (0.01, "10.0 mm above"),
+                                            (-0.004, "4.0 mm below")])
+def test_a_mesh_not_touching_the_table_given_is_warned_about(
+        tmp_path: Path, caplog, lift: float, said: str | None) -> None:
+    part = box([0.02, 0.016, 0.024])
+    part.apply_translation([0.0, 0.0, lift])
+    mesh = tmp_path / "part.stl"
+    part.export(mesh)
+    assert main(["plan", str(mesh), "--table", "0", "0", "1", "0", "--gripper", "groove-r10",
+                 "--samples", "2", "-o", str(tmp_path / "g.json")]) == 0
+    if said is None:
+        assert "lowest point" not in caplog.text
+    else:
+        assert f"its lowest point is {said} the table" in caplog.text

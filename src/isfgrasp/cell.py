@@ -99,7 +99,8 @@ def cell_document(plan: CellPlan, gripper: Gripper, *, sources: Sequence[str | N
     cfg = plan.config
     doc = grasps_document(plan.result, gripper, object_path=object_path, scale=scale,
                           builtin=builtin, include_colliding=include_colliding, total_s=total_s)
-    doc["object"]["frame"] = "world: the clouds' common frame"
+    doc["object"]["frame"] = ("world: the clouds' common frame" if plan.viewpoints else
+                              "object file coordinates after scale (the table's frame)")
     doc["object"]["views"] = list(sources)
     doc["scene"] = {
         "table": None if plan.table is None else [float(x) for x in plan.table],
@@ -192,6 +193,9 @@ def observe(views: Sequence[View], config: CellConfig | None = None) -> Observat
     c_views = time.process_time() - c_views
     pts, nrm = prep.points, prep.normals
     table = found[0]
+    _approach(cfg, table)  # an approach from under the table fails before the parts' work
+    if table is not None:
+        _check_views_on_table(table, views, cfg.table_band)
     keep = np.ones(len(pts), dtype=np.bool_)
     if table is not None:
         keep = height(table, pts) > cfg.table_band
@@ -332,17 +336,19 @@ def plan_on_table(gripper: Gripper, obj: ObjectData, table: ArrayLike,
     result = planner.plan(scene)
     ranked = rank_cell(result, cfg, lambda g: cons.recheck(scene, g))
     result = replace(result, grasps=ranked)
+    # lowest_m: the part's lowest point over the table (0 for a part lying on it)
     info = [{"points": int(len(prepared.points)), "completed_points": 0,
              "mirror_contradiction": 0.0, "mass_kg": mass, "com": com,
-             "centroid": prepared.points.mean(axis=0)}]
+             "centroid": prepared.points.mean(axis=0),
+             "lowest_m": float(np.min(height(plane, obj.points)))}]
     return CellPlan(result, plane, info, [], approach, cfg, dict(result.timing))
 
 
 def _completion_name(cfg: CellConfig, table: Array | None, views: int) -> str:
     """How the parts' hidden sides are completed: ``CellConfig.completion`` on a table,
     ``"axis_mirror"`` with no table and one view (``PlanConfig.hidden_side`` "mirror"),
-    else ``"none"``."""
-    if not cfg.complete:
+    else ``"none"`` (and for a whole mesh, no views: nothing is hidden)."""
+    if not cfg.complete or views == 0:
         return "none"
     if table is not None:
         return cfg.completion
@@ -390,10 +396,46 @@ def _segment_mass(points: Array, table: Array | None, pc: PlanConfig) -> tuple[f
     return m, com
 
 
+def _check_views_on_table(table: Array, views: Sequence[View], band: float) -> None:
+    """Warn about a view whose table lies off the plane: the median height of its points
+    within 1 cm of the plane more than ``band / 2`` from it (with 0.5 mm depth noise a
+    view's own table gives a few micrometres). Two views registered that far apart put
+    each part's surface in twice, and a given plane that far off the cloud's table cuts
+    the parts or leaves the table in them."""
+    for i, v in enumerate(views):
+        h = height(table, v.points)
+        near = h[np.abs(h) < 0.01]
+        if len(near) < 100:
+            continue
+        off = float(np.median(near))
+        if abs(off) > band / 2:
+            log.warning("view %d (%s): its table lies %.1f mm %s the support plane %s; "
+                        "check its camera pose (the views' registration) or the plane",
+                        i, _path(v) or "no file", abs(off) * 1e3,
+                        "above" if off > 0 else "below",
+                        np.round(table, 4).tolist())
+
+
 def _approach(cfg: CellConfig, table: Array | None) -> Array | None:
     if cfg.approach is not None:
         a = np.asarray(cfg.approach, dtype=np.float64)
-        return a / np.linalg.norm(a)
+        a = a / np.linalg.norm(a)
+        if table is not None:
+            # the angle between the approach and straight down onto the table: past 90
+            # degrees even at the cone's edge, every direction in the cone moves the hand
+            # up from under the table
+            down = float(np.degrees(np.arccos(np.clip(-a @ table[:3], -1.0, 1.0))))
+            if down - cfg.approach_cone_deg >= 90.0:
+                n, d = (" ".join(f"{x:g}" for x in np.round(v, 3) + 0.0)
+                        for v in (table[:3], -table[:3]))
+                raise InputError(
+                    f"--approach {' '.join(f'{x:g}' for x in cfg.approach)} points away "
+                    f"from the table (its normal, up, is {n}): within the "
+                    f"{cfg.approach_cone_deg:g} degree cone the hand would come up from "
+                    "under it.", field="--approach",
+                    fix="give the direction the hand moves in towards the grasp, e.g. "
+                        f"straight down: --approach {d}")
+        return a
     if table is not None:
         return -table[:3]
     return None
