@@ -401,6 +401,29 @@ def test_cli_pick(flat: Gripper, cache: Path, tmp_path: Path,
     assert not (tmp_path / "none.json").exists()
 
 
+def test_pick_refuses_a_part_in_the_wrong_units(flat: Gripper, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """A 24 mm cube read as millimetres is 24 um across: dropped on the table no camera
+    would see it, and the run said 'cleared 0 of 1 parts in 0 attempts' with exit 0. It is
+    refused before any work, naming the part's file and the units that make it fit."""
+    from isfgrasp.cli import main
+    from isfgrasp.sim.pick import load_parts
+
+    part = tmp_path / "cube_m.stl"
+    pick_parts()[0].export(part)  # metres
+    lo, hi = flat.width_range()
+    assert lo <= 0.022 <= hi  # in metres it fits the jaw (and loads)
+    assert len(load_parts([(part, 1.0)], flat)[0]) == 1
+    with pytest.raises(InputError, match=r"cube_m\.stl.*units are probably m"):
+        load_parts([(part, 0.001)], flat)
+    out = tmp_path / "pick.json"
+    assert main(["pick", str(part), "--gripper", str(flat.path), "--units", "mm", "-o",
+                 str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--units m" in err[0] and "cube_m.stl" in err[0]
+    assert not out.exists()
+
+
 def test_pick_part_scales() -> None:
     import argparse
 

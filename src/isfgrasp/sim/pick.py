@@ -214,16 +214,21 @@ class PickReport:
         return len(self.attempts) / max(self.cleared, 1)
 
 
-def load_parts(parts: Sequence[PartSpec]) -> tuple[list[trimesh.Trimesh], list[str]]:
+def load_parts(parts: Sequence[PartSpec], gripper: Gripper | None = None
+               ) -> tuple[list[trimesh.Trimesh], list[str]]:
     """Meshes in metres (their files' frames, so cached decompositions are found) and names
-    from ``(mesh or path, scale)`` pairs.
+    from ``(mesh or path, scale)`` pairs; with ``gripper``, each part's size is checked
+    against its jaw (:func:`isfgrasp.objects.check_scale`).
 
     Raises
     ------
     InputError
-        A missing or unreadable file, a point cloud, a bad scale.
+        A missing or unreadable file, a point cloud, a bad scale, a part whose size does
+        not fit the jaw by a factor of ten (its units are likely wrong: dropped on the
+        table it would be a speck or a boulder, and the run would say only that no part
+        was seen or picked).
     """
-    from ..objects import load_object, object_from_mesh
+    from ..objects import check_scale, load_object, object_from_mesh
 
     meshes, names = [], []
     for k, (spec, scale) in enumerate(parts):
@@ -237,6 +242,14 @@ def load_parts(parts: Sequence[PartSpec]) -> tuple[list[trimesh.Trimesh], list[s
             raise InputError("a part must be a mesh, this file is a point cloud.",
                              path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
                              fix="pass the part's mesh (STL, OBJ, PLY with faces, ...)")
+        if gripper is not None:
+            jaw_min, jaw_max = gripper.width_range()
+            hint = check_scale(obj, jaw_min=jaw_min, jaw_max=jaw_max, warn=False)
+            if hint is not None:
+                fix = hint.split(": ", 1)[1] if ": " in hint else "check the part's units"
+                raise InputError(f"part {k + 1}: {hint.split(': ', 1)[0]}.",
+                                 path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
+                                 field="--scale", fix=fix + ".")
         meshes.append(obj.mesh)
         names.append(name)
     if not meshes:
@@ -429,7 +442,7 @@ def pick(parts: Sequence[PartSpec], gripper: Gripper | str | os.PathLike[str], *
         raise InputError(f"planner must be 'cell' or 'mesh', got {planner!r}.")
     cfg = dataclasses.replace(config or PickConfig(), views=views).validate()
     g, _ = resolve_gripper(gripper)
-    meshes, names = load_parts(parts)
+    meshes, names = load_parts(parts, g)
     scfg = (sim_config or SimConfig()).validate()
     ccfg = cell_config or CellConfig(plan=PlanConfig(seed=seed), table=(0.0, 0.0, 1.0, 0.0),
                                      blind_views="skip")
