@@ -5,7 +5,8 @@ Plans 60 samples (paper defaults, seed 0) on every object of ``objects.json`` wi
 
 - ``benchmarks/results/table1.md`` and ``table1.json``: collision-free / total samples,
   executable grasps, plan time (median of ``--repeats`` runs), preprocessing time,
-  vertices, mean fit error of the collision-free samples, best grasp's fit error and
+  vertices, mean fit error of the collision-free samples that touch the part (and how
+  many touch nothing), best grasp's fit error and
   coverage;
 - ``benchmarks/results/fig4.png``: fit error over ISF iterations of the runs on one object.
 
@@ -74,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             times.append(result.timing["plan_s"])
         assert result is not None
         free = [s for s in result.samples if s.collision_free]
+        touching = [s.fit_error for s in free if np.isfinite(s.fit_error)]
         best = result.grasps[0] if result.grasps else None
         plan_s = statistics.median(times)
         row = {
@@ -83,8 +85,10 @@ def main(argv: list[str] | None = None) -> int:
             "executable": len(result.grasps),
             "plan_s": plan_s, "preprocess_s": prep,
             "per_collision_free_grasp_s": plan_s / len(free) if free else None,
-            "mean_fit_error_mm": float(np.mean([s.fit_error for s in free]) * 1e3) if free
-            else None,
+            # a collision-free sample that touches nothing (ISF kept no pairs) has no fit
+            # error: counted apart, not averaged in as infinity
+            "mean_fit_error_mm": float(np.mean(touching) * 1e3) if touching else None,
+            "collision_free_touching_nothing": len(free) - len(touching),
             "best_fit_error_mm": best.fit_error * 1e3 if best else None,
             "best_coverage": [round(float(c), 3) for c in best.coverage] if best else None,
         }
@@ -127,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
            if args.cli else "") + ".",
         "",
         "| object | collision-free / total | executable | plan (ms) | prep (ms) | vertices "
-        "| mean fit error (mm) | best grasp error (mm) | best coverage |"
+        "| mean fit error (mm), touching nothing | best grasp error (mm) | best coverage |"
         + (" plan via CLI (ms) |" if args.cli else ""),
         "|---|---|---|---|---|---|---|---|---|" + ("---|" if args.cli else ""),
     ]
@@ -136,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         bfe = f"{r['best_fit_error_mm']:.2f}" if r["best_fit_error_mm"] is not None else "-"
         lines.append(f"| {r['object']} | {r['collision_free']}/{r['total']} | {r['executable']} "
                      f"| {r['plan_s'] * 1e3:.1f} | {r['preprocess_s'] * 1e3:.0f} "
-                     f"| {r['vertices']} | {mfe} | {bfe} | {r['best_coverage'] or '-'} |"
+                     f"| {r['vertices']} | {mfe}, {r['collision_free_touching_nothing']} "
+                     f"| {bfe} | {r['best_coverage'] or '-'} |"
                      + (f" {r['cli_plan_s'] * 1e3:.0f} |" if args.cli else ""))
     per = summary["per_collision_free_grasp_s"]
     lines += ["", f"Median plan: {summary['median_plan_s'] * 1e3:.1f} ms; "
