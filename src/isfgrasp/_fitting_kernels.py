@@ -111,7 +111,12 @@ def box_qp(H, g, lo, hi):  # type: ignore[no-untyped-def]
         if changed:
             continue
         # release bounds whose Lagrange multiplier says the optimum is inside
-        grad = H @ x - g
+        grad = np.empty(k)  # H @ x - g, written out: H may be a strided view
+        for i in range(k):
+            acc = -g[i]
+            for j in range(k):
+                acc += H[i, j] * x[j]
+            grad[i] = acc
         for i in range(k):
             if fixed[i]:
                 if (x[i] <= lo[i] and grad[i] < 0.0) or (x[i] >= hi[i] and grad[i] > 0.0):
