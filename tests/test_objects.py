@@ -205,6 +205,37 @@ def test_cube_with_inconsistent_winding_normals_point_out():
     _check_cube(object_from_mesh(trimesh.Trimesh(mesh.vertices, faces, process=False)))
 
 
+def _revolved_part() -> trimesh.Trimesh:
+    """A closed, non-convex turned part (so a convex hull would weigh it wrong), metres."""
+    profile = np.array([[0, 0], [10, 0], [10, 5], [6, 10], [6, 30], [9, 35], [9, 40],
+                        [0, 40]], float) * 1e-3
+    return trimesh.creation.revolve(profile, sections=32)
+
+
+def test_flipped_mixed_and_degenerate_meshes_weigh_and_sample_as_the_original():
+    from isfgrasp.planner import dense_surface_samples, object_mass
+
+    part = _revolved_part()
+    assert part.is_watertight and part.volume > 0
+    truth = 1000.0 * part.volume  # kg at 1000 kg/m^3, trimesh's volume of the closed mesh
+    mixed = part.faces.copy()
+    mixed[::2] = mixed[::2, ::-1]
+    degenerate = np.vstack([part.faces, [[0, 0, 1], [2, 3, 3]]])
+    ref = object_from_mesh(part)
+    ref_samples = dense_surface_samples(ref.mesh, 0.002)
+    for faces in (part.faces[:, ::-1], mixed, degenerate):
+        obj = object_from_mesh(trimesh.Trimesh(part.vertices, faces, process=False))
+        assert object_mass(obj, density=1000.0)[0] == pytest.approx(truth, rel=1e-9)
+        assert np.array_equal(dense_surface_samples(obj.mesh, 0.002), ref_samples)
+        assert np.array_equal(prepare_object(obj).points, prepare_object(ref).points)
+
+
+def test_mesh_of_zero_area_faces_only_is_refused():
+    with pytest.raises(ObjectFormatError, match="zero area"):
+        object_from_mesh(trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]],
+                                         process=False))
+
+
 def test_open_box_normals_point_out():
     mesh = cube_mesh()
     top = mesh.face_normals[:, 2] > 0.5

@@ -77,8 +77,10 @@ class ObjectData:
         Unit normals given with a cloud, as signed in the file; ``None`` for meshes and
         for clouds without normals.
     mesh : trimesh.Trimesh or None
-        The mesh in metres (a copy; the caller's mesh is never changed); ``None`` for
-        point clouds.
+        The mesh in metres (a copy; the caller's mesh is never changed): duplicate vertices
+        merged, faces of zero area dropped, every face wound outward (see the module
+        docstring), so its volume, collision samples and normals do not depend on how the
+        file was wound; ``None`` for point clouds.
     """
 
     path: Path | None
@@ -226,14 +228,14 @@ def _cloud_from_file(cloud: pio.Cloud, factor: float, path: Path) -> ObjectData:
 def object_from_mesh(
     mesh: trimesh.Trimesh, *, scale: float = 1.0, path: str | Path | None = None
 ) -> ObjectData:
-    """Wrap a mesh (coordinates times ``scale`` are metres); duplicate vertices are
-    merged in a copy.
+    """Wrap a mesh (coordinates times ``scale`` are metres): in a copy, duplicate
+    vertices are merged, faces of zero area dropped and faces wound outward.
 
     Raises
     ------
     ObjectFormatError
-        Not a ``Trimesh``, no faces, face indices out of range, non-finite vertices, bad
-        scale.
+        Not a ``Trimesh``, no faces, face indices out of range, non-finite vertices, no
+        face of non-zero area, bad scale.
     """
     where = None if path is None else Path(path)
     factor = _check_scale_value(scale, where)
@@ -258,8 +260,17 @@ def object_from_mesh(
     _check_finite(vertices, where, "vertices")
     _check_coordinates(vertices, factor, where, "vertices")
     scaled = trimesh.Trimesh(vertices * factor, faces, process=True)  # merges duplicates
-    points = np.array(scaled.vertices, dtype=np.float64)
-    return ObjectData(path=where, scale=factor, points=points, normals=None, mesh=scaled)
+    proper = scaled.nondegenerate_faces()  # no area: they would only split edges
+    if not proper.any():
+        raise ObjectFormatError(f"all {len(faces)} faces have zero area.", path=where,
+                                field="faces", fix="export the part's surface, not its edges "
+                                "or points.")
+    v = np.asarray(scaled.vertices, dtype=np.float64)
+    wound = trimesh.Trimesh(v, _outward_faces(v, np.asarray(scaled.faces[proper], np.int64)),
+                            process=False)
+    wound.remove_unreferenced_vertices()
+    points = np.array(wound.vertices, dtype=np.float64)
+    return ObjectData(path=where, scale=factor, points=points, normals=None, mesh=wound)
 
 
 def object_from_points(
@@ -633,7 +644,7 @@ def _sample_mesh(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator
                  obj: ObjectData) -> tuple[Array, Array]:
     """Area-uniform surface samples and the outward normals of their faces."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = _outward_faces(v, np.asarray(mesh.faces, dtype=np.int64))
+    f = np.asarray(mesh.faces, dtype=np.int64)  # wound outward by object_from_mesh
     cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     double_area = np.linalg.norm(cross, axis=1)
     cum = np.cumsum(double_area)
