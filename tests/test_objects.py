@@ -245,6 +245,24 @@ def test_open_box_normals_point_out():
     assert not np.any(prep.normals[:, 2] > 0.5)
 
 
+def test_obj_relative_indices_count_from_the_vertices_before_the_face(tmp_path):
+    # a 20 x 30 x 40 box, written group by group with relative (negative) indices: each
+    # index counts back from the last v / vt / vn line above the face, not from the file end
+    lo = "v -10 -15 -20\nv 10 -15 -20\nv 10 15 -20\nv -10 15 -20\nvn 0 0 -1\nvt 0 0\n"
+    hi = "v -10 -15 20\nv 10 -15 20\nv 10 15 20\nv -10 15 20\nvn 0 0 1\nvt 1 1\n"
+    text = ("mtllib missing.mtl\no bottom\n" + lo + "f -4/-1/-1 -1/-1/-1 -2/-1/-1 -3/-1/-1\n"
+            "o top\n" + hi + "f -4//-1 -3//-1 -2//-1 -1//-1\n"
+            "o sides\nf 1 2 6 5\nf 4 8 7 3\nf 1 5 8 4\nf 2 3 7 6\n")
+    path = tmp_path / "box.obj"
+    path.write_text(text)
+    mesh = load_object(path, units="mm").mesh
+    assert mesh.is_watertight and mesh.volume == pytest.approx(20 * 30 * 40 * 1e-9, rel=1e-12)
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nf -1 -2 -3\n")
+    with pytest.raises(ObjectFormatError, match="f line 3.*-3 but only 2 v lines"):
+        load_object(bad)
+
+
 def test_stl_triangle_soup_is_merged(tmp_path):
     path = tmp_path / "cube.stl"
     cube_mesh().export(path)

@@ -17,8 +17,10 @@ normals are made consistent over a minimum spanning tree (Hoppe et al. 1992), un
 
 from __future__ import annotations
 
+import io
 import logging
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -180,8 +182,11 @@ def load_object(
             fix=f"use a mesh ({' '.join(MESH_SUFFIXES)}) or a point cloud "
                 f"({' '.join(CLOUD_SUFFIXES)}, .ply without faces).")
     check_mesh_header(path, error=ObjectFormatError)
+    relative = _obj_with_absolute_indices(path) if suffix == ".obj" else None
     try:
-        loaded = trimesh.load(path, process=False)
+        loaded = (trimesh.load(path, process=False) if relative is None else
+                  trimesh.load(io.BytesIO(relative), file_type="obj", process=False,
+                               resolver=trimesh.resolvers.FilePathResolver(str(path))))
         if isinstance(loaded, trimesh.Scene):
             if not loaded.geometry:
                 raise ValueError("the file holds no geometry")
@@ -203,6 +208,45 @@ def load_object(
             f"{type(loaded).__name__}).", path=path, field="faces",
             fix="for a point cloud use .ply without faces, .pcd, .xyz or .npy.")
     return object_from_mesh(loaded, scale=factor, path=path)
+
+
+_OBJ_RELATIVE = re.compile(rb"^[ \t]*[fl][ \t][^\n]*?(?<![^ \t/])-[0-9]", re.MULTILINE)
+
+
+def _obj_with_absolute_indices(path: Path) -> bytes | None:
+    """The OBJ file's text with relative (negative) indices of ``f`` and ``l`` lines made
+    absolute, or ``None`` when it has none. OBJ counts ``-1`` from the last ``v`` (``vt``,
+    ``vn``) line *before* the face; trimesh counts it from the end of the file, which
+    joins the wrong vertices wherever vertices follow the first face."""
+    raw = path.read_bytes()
+    if not _OBJ_RELATIVE.search(raw):
+        return None
+    counts = {b"v": 0, b"vt": 0, b"vn": 0}
+    kinds = (b"v", b"vt", b"vn")
+    lines = raw.split(b"\n")
+    for n, line in enumerate(lines):
+        words = line.split()
+        if not words:
+            continue
+        if words[0] in counts:
+            counts[words[0]] += 1
+        elif words[0] in (b"f", b"l"):
+            refs = []
+            for word in words[1:]:
+                parts = word.split(b"/")
+                for k, part in enumerate(parts[:3]):
+                    if part.startswith(b"-") and part[1:].isdigit():
+                        index = counts[kinds[k]] + 1 + int(part)
+                        if index < 1:
+                            raise ObjectFormatError(
+                                f"line {n + 1} refers to {part.decode()} but only "
+                                f"{counts[kinds[k]]} {kinds[k].decode()} lines come before "
+                                "it.", path=path, field=f"{words[0].decode()} line {n + 1}",
+                                fix="export the mesh again (absolute indices are safest).")
+                        parts[k] = b"%d" % index
+                refs.append(b"/".join(parts))
+            lines[n] = b" ".join([words[0], *refs])
+    return b"\n".join(lines)
 
 
 def _cloud_from_file(cloud: pio.Cloud, factor: float, path: Path) -> ObjectData:
