@@ -263,6 +263,17 @@ def test_obj_relative_indices_count_from_the_vertices_before_the_face(tmp_path):
         load_object(bad)
 
 
+def test_cloud_with_every_point_repeated_prepares_as_the_cloud():
+    rng = np.random.default_rng(2)
+    pts, nrm = torus_points(rng, 6000, 0.02, 0.008)
+    once = prepare_object(object_from_points(pts))
+    twice = prepare_object(object_from_points(np.vstack([pts, pts])))
+    assert np.array_equal(twice.points, once.points)
+    assert np.array_equal(twice.normals, once.normals)
+    given = prepare_object(object_from_points(np.vstack([pts, pts]), np.vstack([nrm, nrm])))
+    assert np.array_equal(given.points, prepare_object(object_from_points(pts, nrm)).points)
+
+
 def test_stl_triangle_soup_is_merged(tmp_path):
     path = tmp_path / "cube.stl"
     cube_mesh().export(path)

@@ -513,7 +513,8 @@ def voxel_downsample(points: ArrayLike, spacing: float,
                      normals: ArrayLike | None = None) -> NDArray[np.int64]:
     """Indices of the points kept by a voxel grid of edge ``spacing``.
 
-    From every occupied voxel the point nearest the voxel centre is kept. With
+    From every occupied voxel the point nearest the voxel centre is kept (of equally near
+    ones the first, so repeated points do not change the choice). With
     ``normals``, a voxel's points whose normals point against that point's normal are
     a second group with its own representative, so both sides of a wall thinner than
     a voxel survive.
@@ -554,11 +555,11 @@ def voxel_downsample(points: ArrayLike, spacing: float,
 
 def _group_firsts(d2: Array, key: NDArray[np.int64]) -> tuple[NDArray[np.int64],
                                                               NDArray[np.int64]]:
-    """Per group of equal ``key`` the index with the smallest ``d2``, and each point's
-    group number."""
+    """Per group of equal ``key`` the index with the smallest ``d2`` (the lowest of
+    equals), and each point's group number."""
     if len(key) and key.max() < 2**41:  # one int64 sort key: the group, then d2 in 21 bits
         rank = np.minimum(d2 * (2**21 / 0.75), 2**21 - 1).astype(np.int64)
-        order = np.argsort(key * 2**21 + rank)
+        order = np.argsort(key * 2**21 + rank, kind="stable")  # ties: the first point
     else:
         order = np.lexsort((d2, key))
     sorted_key = key[order]
