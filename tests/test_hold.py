@@ -188,3 +188,19 @@ def test_thin_and_cross_match_the_loop_and_numpy() -> None:
         assert np.array_equal(_thin(pts, k), loop(pts, k))
         e = rng.normal(size=(n, 6, 3))
         assert np.array_equal(_cross(pts[:, None, :], e), np.cross(pts[:, None, :], e))
+
+
+def test_flat_mesh_is_weighed_as_1_g_with_one_warning_and_no_numpy_noise(caplog):
+    import warnings
+
+    from isfgrasp.objects import object_from_mesh
+    from isfgrasp.planner import object_mass
+
+    sheet = trimesh.Trimesh([[0, 0, 0], [0.04, 0, 0], [0.04, 0.03, 0], [0, 0.03, 0]],
+                            [[0, 1, 2], [0, 2, 3]], process=False)
+    with warnings.catch_warnings(record=True) as noise:  # printed on the command line
+        warnings.simplefilter("always")
+        mass, _ = object_mass(object_from_mesh(sheet, path="sheet.stl"), density=1000.0)
+    assert not [str(w.message) for w in noise]
+    assert mass == 1e-3
+    assert "encloses no volume" in caplog.text

@@ -292,8 +292,9 @@ def mass_properties(mesh: trimesh.Trimesh | None, density: float,
         solid.invert()
     if not (solid.is_watertight and solid.volume > 0):
         try:
-            hull = mesh.convex_hull
-            ok = bool(hull.volume > 0)
+            with np.errstate(divide="ignore", invalid="ignore"):  # a flat hull: 0 / 0
+                hull = mesh.convex_hull
+                ok = bool(hull.volume > 0)
         except Exception:  # qhull refuses flat or degenerate point sets  # noqa: BLE001
             ok = False
         if ok:
