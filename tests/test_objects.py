@@ -205,6 +205,37 @@ def test_cube_with_inconsistent_winding_normals_point_out():
     _check_cube(object_from_mesh(trimesh.Trimesh(mesh.vertices, faces, process=False)))
 
 
+def _revolved_part() -> trimesh.Trimesh:
+    """A closed, non-convex turned part (so a convex hull would weigh it wrong), metres."""
+    profile = np.array([[0, 0], [10, 0], [10, 5], [6, 10], [6, 30], [9, 35], [9, 40],
+                        [0, 40]], float) * 1e-3
+    return trimesh.creation.revolve(profile, sections=32)
+
+
+def test_flipped_mixed_and_degenerate_meshes_weigh_and_sample_as_the_original():
+    from isfgrasp.planner import dense_surface_samples, object_mass
+
+    part = _revolved_part()
+    assert part.is_watertight and part.volume > 0
+    truth = 1000.0 * part.volume  # kg at 1000 kg/m^3, trimesh's volume of the closed mesh
+    mixed = part.faces.copy()
+    mixed[::2] = mixed[::2, ::-1]
+    degenerate = np.vstack([part.faces, [[0, 0, 1], [2, 3, 3]]])
+    ref = object_from_mesh(part)
+    ref_samples = dense_surface_samples(ref.mesh, 0.002)
+    for faces in (part.faces[:, ::-1], mixed, degenerate):
+        obj = object_from_mesh(trimesh.Trimesh(part.vertices, faces, process=False))
+        assert object_mass(obj, density=1000.0)[0] == pytest.approx(truth, rel=1e-9)
+        assert np.array_equal(dense_surface_samples(obj.mesh, 0.002), ref_samples)
+        assert np.array_equal(prepare_object(obj).points, prepare_object(ref).points)
+
+
+def test_mesh_of_zero_area_faces_only_is_refused():
+    with pytest.raises(ObjectFormatError, match="zero area"):
+        object_from_mesh(trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]],
+                                         process=False))
+
+
 def test_open_box_normals_point_out():
     mesh = cube_mesh()
     top = mesh.face_normals[:, 2] > 0.5
@@ -212,6 +243,35 @@ def test_open_box_normals_point_out():
     assert not inverted_open.is_watertight
     prep = _check_cube(object_from_mesh(inverted_open))
     assert not np.any(prep.normals[:, 2] > 0.5)
+
+
+def test_obj_relative_indices_count_from_the_vertices_before_the_face(tmp_path):
+    # a 20 x 30 x 40 box, written group by group with relative (negative) indices: each
+    # index counts back from the last v / vt / vn line above the face, not from the file end
+    lo = "v -10 -15 -20\nv 10 -15 -20\nv 10 15 -20\nv -10 15 -20\nvn 0 0 -1\nvt 0 0\n"
+    hi = "v -10 -15 20\nv 10 -15 20\nv 10 15 20\nv -10 15 20\nvn 0 0 1\nvt 1 1\n"
+    text = ("mtllib missing.mtl\no bottom\n" + lo + "f -4/-1/-1 -1/-1/-1 -2/-1/-1 -3/-1/-1\n"
+            "o top\n" + hi + "f -4//-1 -3//-1 -2//-1 -1//-1\n"
+            "o sides\nf 1 2 6 5\nf 4 8 7 3\nf 1 5 8 4\nf 2 3 7 6\n")
+    path = tmp_path / "box.obj"
+    path.write_text(text)
+    mesh = load_object(path, units="mm").mesh
+    assert mesh.is_watertight and mesh.volume == pytest.approx(20 * 30 * 40 * 1e-9, rel=1e-12)
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nf -1 -2 -3\n")
+    with pytest.raises(ObjectFormatError, match="f line 3.*-3 but only 2 v lines"):
+        load_object(bad)
+
+
+def test_cloud_with_every_point_repeated_prepares_as_the_cloud():
+    rng = np.random.default_rng(2)
+    pts, nrm = torus_points(rng, 6000, 0.02, 0.008)
+    once = prepare_object(object_from_points(pts))
+    twice = prepare_object(object_from_points(np.vstack([pts, pts])))
+    assert np.array_equal(twice.points, once.points)
+    assert np.array_equal(twice.normals, once.normals)
+    given = prepare_object(object_from_points(np.vstack([pts, pts]), np.vstack([nrm, nrm])))
+    assert np.array_equal(given.points, prepare_object(object_from_points(pts, nrm)).points)
 
 
 def test_stl_triangle_soup_is_merged(tmp_path):

@@ -17,8 +17,10 @@ normals are made consistent over a minimum spanning tree (Hoppe et al. 1992), un
 
 from __future__ import annotations
 
+import io
 import logging
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -77,8 +79,10 @@ class ObjectData:
         Unit normals given with a cloud, as signed in the file; ``None`` for meshes and
         for clouds without normals.
     mesh : trimesh.Trimesh or None
-        The mesh in metres (a copy; the caller's mesh is never changed); ``None`` for
-        point clouds.
+        The mesh in metres (a copy; the caller's mesh is never changed): duplicate vertices
+        merged, faces of zero area dropped, every face wound outward (see the module
+        docstring), so its volume, collision samples and normals do not depend on how the
+        file was wound; ``None`` for point clouds.
     """
 
     path: Path | None
@@ -178,8 +182,11 @@ def load_object(
             fix=f"use a mesh ({' '.join(MESH_SUFFIXES)}) or a point cloud "
                 f"({' '.join(CLOUD_SUFFIXES)}, .ply without faces).")
     check_mesh_header(path, error=ObjectFormatError)
+    relative = _obj_with_absolute_indices(path) if suffix == ".obj" else None
     try:
-        loaded = trimesh.load(path, process=False)
+        loaded = (trimesh.load(path, process=False) if relative is None else
+                  trimesh.load(io.BytesIO(relative), file_type="obj", process=False,
+                               resolver=trimesh.resolvers.FilePathResolver(str(path))))
         if isinstance(loaded, trimesh.Scene):
             if not loaded.geometry:
                 raise ValueError("the file holds no geometry")
@@ -201,6 +208,45 @@ def load_object(
             f"{type(loaded).__name__}).", path=path, field="faces",
             fix="for a point cloud use .ply without faces, .pcd, .xyz or .npy.")
     return object_from_mesh(loaded, scale=factor, path=path)
+
+
+_OBJ_RELATIVE = re.compile(rb"^[ \t]*[fl][ \t][^\n]*?(?<![^ \t/])-[0-9]", re.MULTILINE)
+
+
+def _obj_with_absolute_indices(path: Path) -> bytes | None:
+    """The OBJ file's text with relative (negative) indices of ``f`` and ``l`` lines made
+    absolute, or ``None`` when it has none. OBJ counts ``-1`` from the last ``v`` (``vt``,
+    ``vn``) line *before* the face; trimesh counts it from the end of the file, which
+    joins the wrong vertices wherever vertices follow the first face."""
+    raw = path.read_bytes()
+    if not _OBJ_RELATIVE.search(raw):
+        return None
+    counts = {b"v": 0, b"vt": 0, b"vn": 0}
+    kinds = (b"v", b"vt", b"vn")
+    lines = raw.split(b"\n")
+    for n, line in enumerate(lines):
+        words = line.split()
+        if not words:
+            continue
+        if words[0] in counts:
+            counts[words[0]] += 1
+        elif words[0] in (b"f", b"l"):
+            refs = []
+            for word in words[1:]:
+                parts = word.split(b"/")
+                for k, part in enumerate(parts[:3]):
+                    if part.startswith(b"-") and part[1:].isdigit():
+                        index = counts[kinds[k]] + 1 + int(part)
+                        if index < 1:
+                            raise ObjectFormatError(
+                                f"line {n + 1} refers to {part.decode()} but only "
+                                f"{counts[kinds[k]]} {kinds[k].decode()} lines come before "
+                                "it.", path=path, field=f"{words[0].decode()} line {n + 1}",
+                                fix="export the mesh again (absolute indices are safest).")
+                        parts[k] = b"%d" % index
+                refs.append(b"/".join(parts))
+            lines[n] = b" ".join([words[0], *refs])
+    return b"\n".join(lines)
 
 
 def _cloud_from_file(cloud: pio.Cloud, factor: float, path: Path) -> ObjectData:
@@ -226,14 +272,14 @@ def _cloud_from_file(cloud: pio.Cloud, factor: float, path: Path) -> ObjectData:
 def object_from_mesh(
     mesh: trimesh.Trimesh, *, scale: float = 1.0, path: str | Path | None = None
 ) -> ObjectData:
-    """Wrap a mesh (coordinates times ``scale`` are metres); duplicate vertices are
-    merged in a copy.
+    """Wrap a mesh (coordinates times ``scale`` are metres): in a copy, duplicate
+    vertices are merged, faces of zero area dropped and faces wound outward.
 
     Raises
     ------
     ObjectFormatError
-        Not a ``Trimesh``, no faces, face indices out of range, non-finite vertices, bad
-        scale.
+        Not a ``Trimesh``, no faces, face indices out of range, non-finite vertices, no
+        face of non-zero area, bad scale.
     """
     where = None if path is None else Path(path)
     factor = _check_scale_value(scale, where)
@@ -258,8 +304,17 @@ def object_from_mesh(
     _check_finite(vertices, where, "vertices")
     _check_coordinates(vertices, factor, where, "vertices")
     scaled = trimesh.Trimesh(vertices * factor, faces, process=True)  # merges duplicates
-    points = np.array(scaled.vertices, dtype=np.float64)
-    return ObjectData(path=where, scale=factor, points=points, normals=None, mesh=scaled)
+    proper = scaled.nondegenerate_faces()  # no area: they would only split edges
+    if not proper.any():
+        raise ObjectFormatError(f"all {len(faces)} faces have zero area.", path=where,
+                                field="faces", fix="export the part's surface, not its edges "
+                                "or points.")
+    v = np.asarray(scaled.vertices, dtype=np.float64)
+    wound = trimesh.Trimesh(v, _outward_faces(v, np.asarray(scaled.faces[proper], np.int64)),
+                            process=False)
+    wound.remove_unreferenced_vertices()
+    points = np.array(wound.vertices, dtype=np.float64)
+    return ObjectData(path=where, scale=factor, points=points, normals=None, mesh=wound)
 
 
 def object_from_points(
@@ -458,7 +513,8 @@ def voxel_downsample(points: ArrayLike, spacing: float,
                      normals: ArrayLike | None = None) -> NDArray[np.int64]:
     """Indices of the points kept by a voxel grid of edge ``spacing``.
 
-    From every occupied voxel the point nearest the voxel centre is kept. With
+    From every occupied voxel the point nearest the voxel centre is kept (of equally near
+    ones the first, so repeated points do not change the choice). With
     ``normals``, a voxel's points whose normals point against that point's normal are
     a second group with its own representative, so both sides of a wall thinner than
     a voxel survive.
@@ -499,11 +555,11 @@ def voxel_downsample(points: ArrayLike, spacing: float,
 
 def _group_firsts(d2: Array, key: NDArray[np.int64]) -> tuple[NDArray[np.int64],
                                                               NDArray[np.int64]]:
-    """Per group of equal ``key`` the index with the smallest ``d2``, and each point's
-    group number."""
+    """Per group of equal ``key`` the index with the smallest ``d2`` (the lowest of
+    equals), and each point's group number."""
     if len(key) and key.max() < 2**41:  # one int64 sort key: the group, then d2 in 21 bits
         rank = np.minimum(d2 * (2**21 / 0.75), 2**21 - 1).astype(np.int64)
-        order = np.argsort(key * 2**21 + rank)
+        order = np.argsort(key * 2**21 + rank, kind="stable")  # ties: the first point
     else:
         order = np.lexsort((d2, key))
     sorted_key = key[order]
@@ -633,7 +689,7 @@ def _sample_mesh(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator
                  obj: ObjectData) -> tuple[Array, Array]:
     """Area-uniform surface samples and the outward normals of their faces."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = _outward_faces(v, np.asarray(mesh.faces, dtype=np.int64))
+    f = np.asarray(mesh.faces, dtype=np.int64)  # wound outward by object_from_mesh
     cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     double_area = np.linalg.norm(cross, axis=1)
     cum = np.cumsum(double_area)
