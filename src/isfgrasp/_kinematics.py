@@ -188,7 +188,9 @@ def chain_jacobian(  # type: ignore[no-untyped-def]
         if actuated[j] >= 0:
             value = multiplier[j] * q[actuated[j]] + offset[j]
         Tj = matmul(T, origins[j])  # joint frame in base, before its own motion
-        a = Tj[:3, :3] @ axes[j]
+        a = np.empty(3)  # Tj[:3, :3] @ axes[j], written out: a strided view
+        for r in range(3):
+            a[r] = Tj[r, 0] * axes[j, 0] + Tj[r, 1] * axes[j, 1] + Tj[r, 2] * axes[j, 2]
         k = actuated[j]
         if k >= 0 and types[j] != JOINT_FIXED:
             m = multiplier[j]
