@@ -2,7 +2,7 @@
 
 Each shared object rests on a table (its thinnest oriented-bounding-box axis vertical) and
 is seen by one synthetic camera (``isfgrasp.camera``: 60 degree field of view, 0.4 m away,
-45 degrees elevation, 0.5 mm Gaussian depth noise, the issue's setting). Writes
+45 degrees elevation, 0.5 mm Gaussian depth noise, the benchmark's setting). Writes
 
 - ``benchmarks/results/views.md`` and ``views.json``: time of ``preprocess_views`` (and of
   its stages) against cloud size on one object, the same view rendered at 164x122,
