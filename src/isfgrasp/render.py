@@ -233,8 +233,10 @@ def render_overview(ax: Any, result: PlanResult, gripper: Gripper, *, top: int =
         # towards the palm, where the gripper comes from; staggered so labels of nearby
         # grasps do not cover each other
         tip = c - (0.18 + 0.06 * i) * float(np.max(hi - lo)) * a
+        # the better ranked on top where the labels of nearby grasps overlap
+        front = 6.0 + (len(grasps) - i) * 0.01
         ax.plot(*np.stack([c, tip]).T, color="black", linewidth=1.2, zorder=5)
-        ax.text(*tip, f"{i + 1}", fontsize=9, fontweight="bold", color="black", zorder=6,
+        ax.text(*tip, f"{i + 1}", fontsize=9, fontweight="bold", color="black", zorder=front,
                 ha="center", va="center",
                 bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": "black", "lw": 0.8})
     completed = bool(cloud and cache.observed is not None and not cache.observed.all())
