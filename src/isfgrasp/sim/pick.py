@@ -230,6 +230,7 @@ def load_parts(parts: Sequence[PartSpec], gripper: Gripper | None = None
     """
     from ..objects import check_scale, load_object, object_from_mesh
 
+    jaw = None if gripper is None else gripper.width_range()
     meshes, names = [], []
     for k, (spec, scale) in enumerate(parts):
         if isinstance(spec, trimesh.Trimesh):
@@ -242,14 +243,12 @@ def load_parts(parts: Sequence[PartSpec], gripper: Gripper | None = None
             raise InputError("a part must be a mesh, this file is a point cloud.",
                              path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
                              fix="pass the part's mesh (STL, OBJ, PLY with faces, ...)")
-        if gripper is not None:
-            jaw_min, jaw_max = gripper.width_range()
-            hint = check_scale(obj, jaw_min=jaw_min, jaw_max=jaw_max, warn=False)
-            if hint is not None:
-                fix = hint.split(": ", 1)[1] if ": " in hint else "check the part's units"
-                raise InputError(f"part {k + 1}: {hint.split(': ', 1)[0]}.",
-                                 path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
-                                 field="--scale", fix=fix + ".")
+        hint = None if jaw is None else check_scale(obj, jaw_min=jaw[0], jaw_max=jaw[1],
+                                                    warn=False)
+        if hint is not None:  # the hint names the size, the jaw and the likely units
+            raise InputError(f"part {k + 1} does not fit the jaw.",
+                             path=None if isinstance(spec, trimesh.Trimesh) else str(spec),
+                             field="--scale", fix=hint + ".")
         meshes.append(obj.mesh)
         names.append(name)
     if not meshes:
